@@ -1,0 +1,3 @@
+from nfslam.cli import main
+
+main()

@@ -1,0 +1,69 @@
+"""The `nfslam` command line: typer commands only (parse, call, print).
+
+Each sub-module registers its commands on `app`; `main` is the console-script entry point and the one
+place that turns `InputError` into a one-line message with exit code 2.
+"""
+
+from __future__ import annotations
+
+import sys
+
+import typer
+
+from nfslam import __version__
+from nfslam.cli.console import err_console
+from nfslam.errors import InputError
+
+app = typer.Typer(
+    name="nfslam",
+    help="Neural-field LiDAR SLAM with a dataset-evaluation harness.",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+)
+
+
+def _version(value: bool) -> None:
+    if value:
+        typer.echo(f"nfslam {__version__}")
+        raise typer.Exit()
+
+
+@app.callback()
+def _root(
+    version: bool = typer.Option(
+        False, "--version", callback=_version, is_eager=True, help="Print the version and exit."
+    ),
+) -> None:
+    """Neural-field LiDAR SLAM with a dataset-evaluation harness."""
+
+
+# Command modules register themselves on `app` when imported.
+from nfslam.cli import data as _data  # noqa: E402,F401
+from nfslam.cli import evaluate as _evaluate  # noqa: E402,F401
+from nfslam.cli import run as _run  # noqa: E402,F401
+from nfslam.cli import simulate as _simulate  # noqa: E402,F401
+
+
+def main() -> None:
+    """Entry point: run the app; bad input becomes `error: <file>: <problem>` and exit code 2."""
+    try:
+        app(standalone_mode=False)
+    except InputError as exc:
+        err_console.print(f"[bold red]error:[/] {exc}", highlight=False, soft_wrap=True)
+        sys.exit(2)
+    except typer.Exit as exc:
+        sys.exit(exc.exit_code)
+    except typer.Abort:
+        err_console.print("aborted")
+        sys.exit(130)
+    except KeyboardInterrupt:
+        err_console.print("interrupted")
+        sys.exit(130)
+    except Exception as exc:  # click usage errors arrive here in non-standalone mode
+        import click
+
+        if isinstance(exc, click.ClickException):
+            exc.show()
+            sys.exit(exc.exit_code)
+        raise

@@ -1,0 +1,69 @@
+"""CLI options shared by every command that opens a dataset (info, run, compare), defined once."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from nfslam.datasets import DATASETS, Sequence, open_sequence
+
+DatasetOpt = Annotated[
+    str,
+    typer.Option("--dataset", "-d", help=f"Loader: {', '.join(DATASETS)}."),
+]
+RootOpt = Annotated[
+    Path | None,
+    typer.Option(
+        "--root",
+        "-r",
+        help="Dataset root (KITTI: the folder holding sequences/ and poses/). "
+        "Default: $NFSLAM_<DATASET>_ROOT, e.g. $NFSLAM_KITTI_ROOT.",
+    ),
+]
+SeqOpt = Annotated[str | None, typer.Option("--seq", "-s", help="Sequence id, e.g. 00 or 05.")]
+PoseSourceOpt = Annotated[
+    str | None,
+    typer.Option(
+        "--pose-source",
+        help="KITTI ground truth: 'official' (poses/NN.txt) or 'semantickitti' (sequences/NN/poses.txt). "
+        "Overrides config key dataset.pose_source.",
+    ),
+]
+VerticalCorrectionOpt = Annotated[
+    bool | None,
+    typer.Option(
+        "--vertical-correction/--no-vertical-correction",
+        help="KITTI 0.205° vertical-angle correction (default: on for real KITTI, off for simulated data). "
+        "Overrides config key dataset.vertical_correction.",
+    ),
+]
+GtPosesOpt = Annotated[
+    Path | None,
+    typer.Option("--gt-poses", help="folder loader: a ground-truth pose file (KITTI 3×4 or TUM)."),
+]
+CalibOpt = Annotated[
+    Path | None,
+    typer.Option("--calib", help="folder loader: a KITTI-style calib.txt whose Tr maps LiDAR → pose frame."),
+]
+
+
+def open_from_cli(
+    dataset: str,
+    root: Path | None,
+    seq: str | None,
+    pose_source: str | None = None,
+    vertical_correction: bool | None = None,
+    gt_poses: Path | None = None,
+    calib: Path | None = None,
+) -> Sequence:
+    """Open a sequence with only the options that apply to the chosen loader."""
+    options: dict = {}
+    if dataset == "kitti":
+        options = {"pose_source": pose_source, "vertical_correction": vertical_correction}
+    elif dataset == "folder":
+        options = {"pose_file": gt_poses, "calib_file": calib}
+    if seq is None and dataset == "kitti":
+        seq = "00"
+    return open_sequence(dataset, root, seq, **options)

@@ -1,0 +1,44 @@
+"""Dataset loaders behind one `Sequence` shape, and the registry the CLI selects them from.
+
+`open_sequence("kitti", sequence="05")` finds its root in `NFSLAM_KITTI_ROOT` when none is given, so
+`nfslam run --dataset kitti --seq 05` works the way KITTI users expect.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Any
+
+from nfslam.datasets.base import Frame, Sequence
+from nfslam.datasets.folder import FolderSequence
+from nfslam.datasets.kitti import KittiSequence
+from nfslam.datasets.maicity import MaiCitySequence
+from nfslam.errors import InputError
+
+DATASETS: dict[str, type[Sequence]] = {
+    "kitti": KittiSequence,
+    "maicity": MaiCitySequence,
+    "folder": FolderSequence,
+}
+
+__all__ = ["DATASETS", "Frame", "Sequence", "open_sequence", "root_env_var"]
+
+
+def root_env_var(dataset: str) -> str:
+    return f"NFSLAM_{dataset.upper()}_ROOT"
+
+
+def open_sequence(dataset: str, root: str | Path | None = None, sequence: str | None = None, **options: Any) -> Sequence:
+    """Open a sequence by loader name; options are the loader's keyword arguments (None values dropped)."""
+    if dataset not in DATASETS:
+        raise InputError(None, f"unknown dataset '{dataset}' (use one of {', '.join(DATASETS)})")
+    if root is None:
+        env = root_env_var(dataset)
+        if not os.environ.get(env):
+            raise InputError(None, f"no --root given for dataset '{dataset}' and ${env} is not set")
+        root = os.environ[env]
+    kwargs = {k: v for k, v in options.items() if v is not None}
+    if sequence is not None:
+        kwargs["sequence"] = sequence
+    return DATASETS[dataset](Path(root).expanduser(), **kwargs)

@@ -1,0 +1,41 @@
+"""Shared fixtures: the real data in ../shared/data, and a runner for the `nfslam` CLI as users call it."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+SHARED_DATA = Path(__file__).resolve().parents[1] / ".." / "shared" / "data"
+KITTI_TINY = SHARED_DATA / "kitti00_tiny"
+KITTI_TRAJECTORIES = SHARED_DATA / "kitti00_trajectories"
+
+
+@pytest.fixture(scope="session")
+def kitti_tiny() -> Path:
+    if not (KITTI_TINY / "sequences" / "00").is_dir():
+        pytest.skip(f"real KITTI frames not found at {KITTI_TINY} (../shared/data is not beside the repo)")
+    return KITTI_TINY.resolve()
+
+
+@pytest.fixture(scope="session")
+def kitti_trajectories() -> Path:
+    if not (KITTI_TRAJECTORIES / "KITTI_00_gt.txt").is_file():
+        pytest.skip(f"KITTI 00 trajectories not found at {KITTI_TRAJECTORIES}")
+    return KITTI_TRAJECTORIES.resolve()
+
+
+def run_cli(*args: str | Path, cwd: Path | None = None, env: dict | None = None) -> subprocess.CompletedProcess:
+    """Run `python -m nfslam ARGS` in a subprocess: exit codes and stderr exactly as a user sees them."""
+    full_env = {**os.environ, "COLUMNS": "200", **(env or {})}
+    return subprocess.run(
+        [sys.executable, "-m", "nfslam", *map(str, args)],
+        capture_output=True,
+        text=True,
+        cwd=cwd,
+        env=full_env,
+        timeout=600,
+    )
