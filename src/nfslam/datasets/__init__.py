@@ -29,7 +29,9 @@ def root_env_var(dataset: str) -> str:
     return f"NFSLAM_{dataset.upper()}_ROOT"
 
 
-def open_sequence(dataset: str, root: str | Path | None = None, sequence: str | None = None, **options: Any) -> Sequence:
+def open_sequence(
+    dataset: str, root: str | Path | None = None, sequence: str | None = None, **options: Any
+) -> Sequence:
     """Open a sequence by loader name; options are the loader's keyword arguments (None values dropped)."""
     if dataset not in DATASETS:
         raise InputError(None, f"unknown dataset '{dataset}' (use one of {', '.join(DATASETS)})")
