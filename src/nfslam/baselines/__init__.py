@@ -1,0 +1,63 @@
+"""Baseline odometries (KISS-ICP, Open3D point-to-plane ICP) behind one interface, and their runner.
+
+The runner writes the same run directory as `nfslam run`, so every evaluator and `nfslam compare`
+treats ours and theirs alike.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+from nfslam.baselines.icp import PointToPlaneIcp
+from nfslam.baselines.kiss import KissIcpOdometry
+from nfslam.baselines.odometry import Odometry
+from nfslam.baselines.settings import BaselineSettings, load_baseline_settings
+from nfslam.datasets import Sequence
+from nfslam.errors import InputError
+from nfslam.results import RunWriter
+
+BASELINES = ("kiss-icp", "icp")
+
+__all__ = ["BASELINES", "BaselineSettings", "Odometry", "load_baseline_settings", "make_odometry", "run_baseline"]
+
+
+def make_odometry(name: str, settings: BaselineSettings) -> Odometry:
+    if name == "kiss-icp":
+        return KissIcpOdometry(settings.kiss_icp)
+    if name == "icp":
+        return PointToPlaneIcp(settings.icp)
+    raise InputError(None, f"unknown baseline '{name}' (use one of {', '.join(BASELINES)})")
+
+
+def run_baseline(
+    name: str,
+    sequence: Sequence,
+    run_dir: Path,
+    settings: BaselineSettings,
+    frames: tuple[int, int] | None = None,
+    overwrite: bool = False,
+    on_frame: Callable[[int], None] | None = None,
+) -> Path:
+    """Run one baseline over `frames` of `sequence` into `run_dir`; returns the run directory.
+
+    The trajectory starts at the ground-truth pose of the first frame when there is one, so runs on a
+    frame range live in the same world as the dataset's ground truth (alignment-free evaluations work).
+    """
+    start, stop = frames or (0, len(sequence))
+    odometry = make_odometry(name, settings)
+    config = {"baseline": name, "settings": getattr(settings, name.replace("-", "_"))}
+    origin = sequence.gt_poses[start] if sequence.gt_poses is not None else np.eye(4)
+    with RunWriter(run_dir, sequence, name, config, frames=(start, stop), overwrite=overwrite) as writer:
+        for i in range(start, stop):
+            frame = sequence[i]
+            t0 = time.perf_counter()
+            pose = odometry.register(frame.points, frame.timestamps)
+            track_ms = (time.perf_counter() - t0) * 1000.0
+            writer.add_frame(i, origin @ pose, track_ms=track_ms, points=len(frame.points))
+            if on_frame is not None:
+                on_frame(i)
+    return Path(run_dir)

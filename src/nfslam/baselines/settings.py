@@ -1,0 +1,60 @@
+"""Fixed baseline parameters (the paper compares with "parameters fixed for all sequences").
+
+The values live in `configs/baselines.yaml`; these dataclasses are the typed form and their defaults
+equal that file, so a missing file changes nothing.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Literal
+
+from nfslam.config import from_dict, load_yaml
+from nfslam.runconfig import CONFIG_DIR
+
+
+@dataclass
+class IcpSettings:
+    """Open3D point-to-plane ICP, scan to previous scan."""
+
+    min_range: float = 1.5  # m; the ego vehicle's returns
+    max_range: float = 80.0  # m
+    voxel_size: float = 0.5  # m; both scans are voxel-down-sampled before registration
+    normal_radius: float = 1.5  # m; KD-tree hybrid search for target normals
+    normal_max_nn: int = 30
+    max_correspondence_distance: float = 1.0  # m
+    max_iterations: int = 50
+    relative_fitness: float = 1e-6
+    relative_rmse: float = 1e-6
+
+
+@dataclass
+class KissIcpSettings:
+    """KISS-ICP's own defaults (kiss-icp 1.3.0, as in its paper): deskew only where point times exist."""
+
+    min_range: float = 0.0
+    max_range: float = 100.0
+    deskew: Literal["auto", "on", "off"] = "auto"  # auto: when the loader gives per-point timestamps
+    voxel_size: float | None = None  # None: KISS-ICP's heuristic, max_range / 100
+    max_points_per_voxel: int = 20
+    initial_threshold: float = 2.0
+    min_motion_th: float = 0.1
+    max_num_iterations: int = 500
+    convergence_criterion: float = 1e-4
+    max_num_threads: int = 0  # 0: all cores (its registration sums are still reproducible; see tests)
+
+
+@dataclass
+class BaselineSettings:
+    icp: IcpSettings = field(default_factory=IcpSettings)
+    kiss_icp: KissIcpSettings = field(default_factory=KissIcpSettings)
+
+
+DEFAULT_FILE = CONFIG_DIR / "baselines.yaml"
+
+
+def load_baseline_settings(path: Path | None = None) -> BaselineSettings:
+    path = path or DEFAULT_FILE
+    data = load_yaml(path) if Path(path).is_file() or path is not DEFAULT_FILE else {}
+    return from_dict(BaselineSettings, data, path)

@@ -1,0 +1,52 @@
+"""Baselines on real KITTI frames: 25 poses, bounded ATE (evo's own metric), identical on a rerun."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from evo.core import metrics
+from evo.core.trajectory import PosePath3D
+
+from nfslam.baselines import load_baseline_settings, run_baseline
+from nfslam.datasets import open_sequence
+from nfslam.results import Run
+
+# Measured on this machine (kiss-icp 1.3.0, open3d 0.20), ATE RMSE after SE(3) alignment, 25 frames:
+#   kiss-icp: 0.339 m vs official, 0.031 m vs SemanticKITTI;  icp: 0.269 m vs official, 0.132 m vs SemanticKITTI.
+# The official file is ~0.3 m off the scans over these frames (../shared/data/README.md), hence its bounds.
+BOUNDS = {
+    ("kiss-icp", "official"): 0.45,
+    ("kiss-icp", "semantickitti"): 0.06,
+    ("icp", "official"): 0.40,
+    ("icp", "semantickitti"): 0.25,
+}
+
+
+def ate_rmse(estimate: np.ndarray, reference: np.ndarray) -> float:
+    est, ref = PosePath3D(poses_se3=list(estimate)), PosePath3D(poses_se3=list(reference))
+    est.align(ref)
+    ape = metrics.APE(metrics.PoseRelation.translation_part)
+    ape.process_data((ref, est))
+    return float(ape.get_statistic(metrics.StatisticsType.rmse))
+
+
+@pytest.mark.parametrize("method", ["kiss-icp", "icp"])
+def test_baseline_on_kitti_tiny(method: str, kitti_tiny: Path, tmp_path: Path) -> None:
+    settings = load_baseline_settings()
+    runs = {}
+    for source in ("official", "semantickitti"):
+        seq = open_sequence("kitti", kitti_tiny, "00", pose_source=source)
+        run_dir = run_baseline(method, seq, tmp_path / f"{source}-{method}", settings)
+        run = Run.load(run_dir)
+        assert len(run.poses) == 25 and run.info["status"] == "complete"
+        assert run.fps() is not None and run.fps() > 0
+        gt = run.sequence().to_gt_file_frame(run.sequence().gt_poses)  # poses_kitti.txt is in the GT file frame
+        error = ate_rmse(run.poses, gt)
+        assert error < BOUNDS[(method, source)], f"{method} vs {source}: ATE {error:.3f} m"
+        runs[source] = run
+    # the same scans give the same poses (in the LiDAR frame both runs are the same odometry)
+    a = runs["official"].sequence().from_gt_file_frame(runs["official"].poses)
+    b = runs["semantickitti"].sequence().from_gt_file_frame(runs["semantickitti"].poses)
+    np.testing.assert_allclose(np.linalg.inv(a[0]) @ a, np.linalg.inv(b[0]) @ b, atol=1e-9)
