@@ -39,6 +39,7 @@ def _root(
 
 
 # Command modules register themselves on `app` when imported.
+from nfslam.cli import compare as _compare  # noqa: E402,F401
 from nfslam.cli import data as _data  # noqa: E402,F401
 from nfslam.cli import evaluate as _evaluate  # noqa: E402,F401
 from nfslam.cli import run as _run  # noqa: E402,F401
@@ -46,24 +47,16 @@ from nfslam.cli import simulate as _simulate  # noqa: E402,F401
 
 
 def main() -> None:
-    """Entry point: run the app; bad input becomes `error: <file>: <problem>` and exit code 2."""
+    """Entry point: run the app; bad input becomes `error: <file>: <problem>` and exit code 2.
+
+    Typer's standalone mode handles usage errors (exit 2) and `--help` itself; everything a command
+    raises propagates here, where only `InputError` and Ctrl-C are turned into messages.
+    """
     try:
-        app(standalone_mode=False)
+        app()
     except InputError as exc:
         err_console.print(f"[bold red]error:[/] {exc}", highlight=False, soft_wrap=True)
         sys.exit(2)
-    except typer.Exit as exc:
-        sys.exit(exc.exit_code)
-    except typer.Abort:
-        err_console.print("aborted")
-        sys.exit(130)
     except KeyboardInterrupt:
         err_console.print("interrupted")
         sys.exit(130)
-    except Exception as exc:  # click usage errors arrive here in non-standalone mode
-        import click
-
-        if isinstance(exc, click.ClickException):
-            exc.show()
-            sys.exit(exc.exit_code)
-        raise

@@ -67,3 +67,21 @@ def open_from_cli(
     if seq is None and dataset == "kitti":
         seq = "00"
     return open_sequence(dataset, root, seq, **options)
+
+
+def parse_frames(text: str | None, n: int) -> tuple[int, int]:
+    """`a:b` (Python slice semantics, negative counts from the end) → `[start, stop)` within `n` frames."""
+    if text is None or text.strip() in ("", ":"):
+        return 0, n
+    from nfslam.errors import InputError
+
+    try:
+        parts = [int(p) if p.strip() else None for p in text.split(":")]
+    except ValueError:
+        raise InputError(None, f"--frames '{text}' is not a range a:b of frame numbers") from None
+    if len(parts) != 2:
+        raise InputError(None, f"--frames '{text}' is not a range a:b of frame numbers")
+    start, stop, _ = slice(*parts).indices(n)
+    if start >= stop:
+        raise InputError(None, f"--frames '{text}' selects no frame of the sequence's {n}")
+    return start, stop

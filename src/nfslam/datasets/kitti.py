@@ -39,6 +39,17 @@ def correct_vertical_angle(points: np.ndarray) -> np.ndarray:
     return np.asarray(corrected, dtype=np.float32)
 
 
+def _simulation_label(root: Path) -> str:
+    import yaml
+
+    try:
+        info = yaml.safe_load((root / SIMULATION_MARKER).read_text()) or {}
+        preset = (info.get("config") or {}).get("preset")
+    except (OSError, yaml.YAMLError, AttributeError):
+        preset = None
+    return f"sim-{preset}" if preset else "sim"
+
+
 class KittiSequence(Sequence):
     def __init__(
         self,
@@ -114,6 +125,12 @@ class KittiSequence(Sequence):
             },
         )
         self._point_times_dir = seq_dir / "point_times"
+        self._label = _simulation_label(root) if simulated else "kitti"
+
+    @property
+    def name(self) -> str:
+        """`kitti-05`, or `sim-town-00` for the simulator's output, so their run directories never collide."""
+        return f"{self._label}-{self.sequence}"
 
     @staticmethod
     def _read_times(times_file: Path, n_scans: int) -> np.ndarray:

@@ -1,0 +1,113 @@
+"""`nfslam compare`: run each method that has no run yet, evaluate all, print one Table-I-style table."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+
+from nfslam.cli import app
+from nfslam.cli.console import console, err_console
+from nfslam.cli.options import (
+    CalibOpt,
+    DatasetOpt,
+    GtPosesOpt,
+    PoseSourceOpt,
+    RootOpt,
+    VerticalCorrectionOpt,
+    open_from_cli,
+    parse_frames,
+)
+from nfslam.comparison import compare_table, evaluate_for_compare, method_runner
+from nfslam.errors import InputError
+from nfslam.results import Run, run_dir_name
+
+METHODS = ("kiss-icp", "icp", "nfslam")
+
+
+@app.command("compare")
+def compare(
+    dataset: DatasetOpt = "kitti",
+    root: RootOpt = None,
+    seq: Annotated[str, typer.Option("--seq", "-s", help="Sequences, comma-separated: 00,05.")] = "00",
+    baselines: Annotated[
+        str, typer.Option("--baselines", "-b", help=f"Methods, comma-separated: {', '.join(METHODS)}.")
+    ] = "kiss-icp,icp",
+    output: Annotated[Path, typer.Option("--output", "-o", help="Folder of run directories.")] = Path("results"),
+    frames: Annotated[str | None, typer.Option("--frames", help="Frame range a:b (Python slice, b excluded).")] = None,
+    rerun: Annotated[bool, typer.Option("--rerun", help="Run methods again even when their run exists.")] = False,
+    baseline_config: Annotated[
+        Path | None, typer.Option("--baseline-config", help="Baseline parameters (default configs/baselines.yaml).")
+    ] = None,
+    markdown: Annotated[bool, typer.Option("--markdown", help="Print the table as Markdown.")] = False,
+    pose_source: PoseSourceOpt = None,
+    vertical_correction: VerticalCorrectionOpt = None,
+    gt_poses: GtPosesOpt = None,
+    calib: CalibOpt = None,
+) -> None:
+    """Run KISS-ICP, ICP (and nfslam) on sequences and compare their ATE in one table (the paper's Table I)."""
+    methods = [m.strip() for m in baselines.split(",") if m.strip()]
+    unknown = [m for m in methods if m not in METHODS]
+    if unknown or not methods:
+        raise InputError(None, f"unknown method '{unknown[0] if unknown else ''}' (use {', '.join(METHODS)})")
+    sequences = [
+        open_from_cli(dataset, root, s.strip(), pose_source, vertical_correction, gt_poses, calib)
+        for s in seq.split(",")
+        if s.strip()
+    ]
+    ran, reused, failed = [], [], {}
+    runs: dict[tuple[str, str], Run] = {}
+    with Progress(
+        TextColumn("{task.description}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TimeRemainingColumn(),
+        console=err_console,
+        transient=False,
+    ) as progress:
+        for sequence in sequences:
+            span = parse_frames(frames, len(sequence))
+            for method in methods:
+                run_dir = output / run_dir_name(sequence, method)
+                label = f"{method} on {sequence.name}"
+                if not rerun and _complete(run_dir, span):
+                    reused.append(label)
+                    runs[(method, sequence.name)] = Run.load(run_dir)
+                    continue
+                runner = method_runner(method, baseline_config)
+                if isinstance(runner, str):
+                    failed[label] = runner
+                    continue
+                task = progress.add_task(label, total=span[1] - span[0])
+                runner(sequence, run_dir, span, lambda _i, t=task: progress.advance(t))
+                ran.append(label)
+                runs[(method, sequence.name)] = Run.load(run_dir)
+
+    by_name = {s.name: s for s in sequences}
+    results = {key: evaluate_for_compare(run, by_name[key[1]]) for key, run in runs.items()}
+    table = compare_table(results, methods, [s.name for s in sequences], markdown=markdown)
+    if markdown:
+        typer.echo(table)
+    else:
+        console.print(table)
+    if ran:
+        err_console.print(f"ran: {', '.join(ran)}")
+    if reused:
+        err_console.print(f"reused existing runs (--rerun to redo): {', '.join(reused)}")
+    for label, why in failed.items():
+        err_console.print(f"[yellow]could not run[/] {label}: {why}")
+
+
+def _complete(run_dir: Path, span: tuple[int, int]) -> bool:
+    """A finished run over the same frames exists (anything else is run again)."""
+    try:
+        run = Run.load(run_dir)
+    except InputError:
+        return False
+    return (
+        run.info.get("status") == "complete"
+        and tuple(run.frames) == tuple(span)
+        and len(run.poses) == span[1] - span[0]
+    )

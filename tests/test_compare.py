@@ -1,0 +1,45 @@
+"""`nfslam compare` end to end: runs the baselines, evaluates them, prints a table that parses."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from tests.conftest import run_cli
+
+
+def parse_markdown_table(text: str) -> list[dict[str, str]]:
+    """A GitHub Markdown table → rows as dicts (asserting its shape on the way)."""
+    lines = [ln.strip() for ln in text.strip().splitlines() if ln.strip().startswith("|")]
+    assert len(lines) >= 3, text
+    split = lambda ln: [c.strip() for c in ln.strip("|").split("|")]  # noqa: E731
+    header, rule, body = split(lines[0]), split(lines[1]), [split(ln) for ln in lines[2:]]
+    assert all(set(c) <= set("-:") and "-" in c for c in rule), lines[1]
+    assert len(rule) == len(header) and all(len(r) == len(header) for r in body)
+    return [dict(zip(header, r, strict=True)) for r in body]
+
+
+def test_compare_on_kitti_tiny(kitti_tiny: Path, tmp_path: Path) -> None:
+    out = tmp_path / "results"
+    args = ["compare", "--root", kitti_tiny, "--seq", "00", "--baselines", "kiss-icp,icp,nfslam", "-o", out]
+    result = run_cli(*args, "--pose-source", "semantickitti", "--markdown")
+    assert result.returncode == 0, result.stderr
+    rows = {r["Method"]: r for r in parse_markdown_table(result.stdout)}
+    assert set(rows) == {"kiss-icp", "icp"}
+    ate = {m: float(r["kitti-00 ATE [m]"].strip("*")) for m, r in rows.items()}
+    assert ate["kiss-icp"] < 0.06 and ate["icp"] < 0.25, ate  # measured 0.031 / 0.132 (see test_baselines)
+    assert rows["kiss-icp"]["kitti-00 ATE [m]"].startswith("**")  # best of the column in bold
+    assert "could not run nfslam" in result.stderr
+    for method in ("kiss-icp", "icp"):
+        assert (out / f"kitti-00-{method}" / "metrics.json").is_file()
+
+    # a second call reuses the runs and, against the official file, shows the ~0.3 m offset of that file
+    again = run_cli(*args[:-4], "--baselines", "kiss-icp,icp", "-o", out)
+    assert again.returncode == 0, again.stderr
+    assert "reused existing runs" in again.stderr
+    assert "kiss-icp" in again.stdout and "icp" in again.stdout and "ATE" in again.stdout
+    assert "0.339" in again.stdout or "0.34" in again.stdout
+
+
+def test_compare_rejects_unknown_method(kitti_tiny: Path, tmp_path: Path) -> None:
+    result = run_cli("compare", "--root", kitti_tiny, "--baselines", "kiss-icp,loam", "-o", tmp_path)
+    assert result.returncode == 2 and "unknown method 'loam'" in result.stderr
