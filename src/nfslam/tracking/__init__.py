@@ -1,0 +1,6 @@
+"""Pose estimation of each new scan in the neural field (the paper's section 3.C)."""
+
+from nfslam.tracking.options import TrackingOptions
+from nfslam.tracking.tracker import Tracker, TrackResult, robust_weights
+
+__all__ = ["TrackResult", "Tracker", "TrackingOptions", "robust_weights"]

@@ -1,0 +1,29 @@
+"""Tracking settings (the `tracking` section of a run config)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Literal
+
+
+@dataclass
+class TrackingOptions:
+    # "gn": Gauss–Newton/Levenberg–Marquardt on the SDF residuals (Jacobian from the field's autograd
+    # gradient, as PIN-SLAM tracks); "gd": the paper's gradient descent (Adam) on the se(3) increment.
+    optimizer: Literal["gn", "gd"] = "gn"
+    # Coarse-to-fine schedule: iterations with the 1, 2, ..., K coarsest levels active (paper: 20, 20, 40).
+    schedule: list[int] = field(default_factory=lambda: [3, 3, 6])
+    voxel_size: float = 0.6  # m; the scan is down-sampled to this before tracking
+    max_points: int = 8000  # at most this many points per scan (random subset after down-sampling)
+    robust_kernel: Literal["geman-mcclure", "huber", "none"] = "geman-mcclure"
+    kernel_scale: float = 0.2  # m; residual scale of the robust kernel
+    max_residual: float = 0.8  # m; points whose |sdf| exceeds this are not used in a step
+    lr: float = 0.01  # gd: Adam step size on the twist
+    damping: float = 1e-4  # gn: Levenberg–Marquardt damping, relative to the Hessian diagonal
+    converged_step: float = 1e-4  # stop a level early when the step is below this (m / rad)
+    # failure checks: fall back to the prediction (and flag the frame) when any trips
+    min_valid_ratio: float = 0.2  # fraction of points inside the allocated field
+    max_correction: float = 2.0  # m; a correction larger than this from the prediction is a divergence
+    max_residual_growth: float = 1.5  # final robust residual / initial one above this is a divergence
+    min_hessian_eig: float = 1e-3  # gn: smallest eigenvalue of the normalised Hessian (degeneracy)
+    seed: int = 0

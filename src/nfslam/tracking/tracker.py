@@ -1,0 +1,157 @@
+"""Pose of a new scan from the field learned on the scans before it, coarse to fine.
+
+The objective is the paper's "direct path": the scan's points, moved by the pose, should lie on the
+field's zero level set, so the residual of point i is `sdf(T · p_i)` and the gradient reaches the pose
+through the query positions. A robust kernel keeps moving objects and unmapped surfaces from pulling the
+pose. Levels are activated coarse to fine (first the coarsest level alone, then each finer one joins),
+which widens the basin of convergence exactly as the paper observes.
+
+Two optimisers share the schedule, the residuals and the failure checks:
+- `gn`: Gauss–Newton / Levenberg–Marquardt; the Jacobian of point i w.r.t. a left se(3) increment
+  (ρ, ω) is `[g_i, q_i × g_i]` with `q_i = T p_i` and `g_i = ∇sdf(q_i)` from one autograd pass;
+- `gd`: the paper's gradient descent (Adam) on the twist, through autograd.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Protocol
+
+import torch
+
+from nfslam.geometry.transforms import se3_exp
+from nfslam.tracking.options import TrackingOptions
+
+
+class SignedDistanceField(Protocol):
+    num_levels: int
+
+    def sdf(self, points: torch.Tensor, levels: int | None = None) -> tuple[torch.Tensor, torch.Tensor]: ...
+
+
+@dataclass
+class TrackResult:
+    pose: torch.Tensor  # (4, 4) float64 T_world_lidar
+    iterations: int
+    valid_ratio: float
+    residual: float  # final robust mean residual (m)
+    initial_residual: float
+    flags: str  # "" when tracking succeeded; else why it fell back to the prediction
+
+
+def robust_weights(r: torch.Tensor, kernel: str, scale: float) -> torch.Tensor:
+    """IRLS weights of the robust kernel for residuals `r`."""
+    if kernel == "geman-mcclure":
+        return (scale**2 / (scale**2 + r * r)) ** 2
+    if kernel == "huber":
+        a = r.abs()
+        return torch.where(a <= scale, torch.ones_like(a), scale / a.clamp_min(1e-12))
+    return torch.ones_like(r)
+
+
+class Tracker:
+    def __init__(self, field: SignedDistanceField, options: TrackingOptions) -> None:
+        self.field = field
+        self.options = options
+        self.schedule = self._level_schedule(options.schedule, field.num_levels)
+
+    @staticmethod
+    def _level_schedule(schedule: list[int], num_levels: int) -> list[tuple[int, int]]:
+        """[(levels active, iterations), ...]; a schedule longer than the field's levels ends at all levels."""
+        return [(min(i + 1, num_levels), n) for i, n in enumerate(schedule) if n > 0]
+
+    def _residuals(self, points: torch.Tensor, pose: torch.Tensor, levels: int, need_grad: bool):
+        q = points @ pose[:3, :3].T.to(points.dtype) + pose[:3, 3].to(points.dtype)
+        if need_grad:
+            q = q.detach().requires_grad_(True)
+        sdf, valid = self.field.sdf(q, levels=levels)
+        return q, sdf, valid
+
+    def _robust_mean(self, points: torch.Tensor, pose: torch.Tensor, levels: int) -> tuple[float, float]:
+        with torch.no_grad():
+            _, sdf, valid = self._residuals(points, pose, levels, need_grad=False)
+        o = self.options
+        use = valid & (sdf.abs() < o.max_residual)
+        if not use.any():
+            return float("inf"), 0.0
+        r = sdf[use]
+        w = robust_weights(r, o.robust_kernel, o.kernel_scale)
+        return float((w * r.abs()).sum() / w.sum()), float(valid.float().mean())
+
+    def track(self, points: torch.Tensor, initial: torch.Tensor) -> TrackResult:
+        """Optimise the pose of `points` (N, 3, LiDAR frame) starting from `initial` (4×4)."""
+        o = self.options
+        device = getattr(self.field, "device", points.device)
+        points = points.to(device, torch.float32)
+        initial = initial.to(device, torch.float64)
+        levels_all = self.schedule[-1][0] if self.schedule else self.field.num_levels
+        start_residual, start_valid = self._robust_mean(points, initial, levels_all)
+        if start_valid < o.min_valid_ratio:
+            return TrackResult(initial, 0, start_valid, start_residual, start_residual, "few-valid")
+        step = self._gauss_newton if o.optimizer == "gn" else self._gradient_descent
+        pose, iterations, flags = step(points, initial)
+        residual, valid = self._robust_mean(points, pose, levels_all)
+        correction = float(torch.linalg.norm(pose[:3, 3] - initial[:3, 3]))
+        if not flags:
+            if valid < o.min_valid_ratio:
+                flags = "few-valid"
+            elif correction > o.max_correction:
+                flags = "diverged"
+            elif residual > o.max_residual_growth * start_residual:
+                flags = "residual-growth"
+        if flags:
+            return TrackResult(initial, iterations, valid, residual, start_residual, flags)
+        return TrackResult(pose, iterations, valid, residual, start_residual, "")
+
+    def _gauss_newton(self, points: torch.Tensor, pose: torch.Tensor) -> tuple[torch.Tensor, int, str]:
+        o = self.options
+        iterations = 0
+        for levels, n in self.schedule:
+            for _ in range(n):
+                iterations += 1
+                q, sdf, valid = self._residuals(points, pose, levels, need_grad=True)
+                (grad,) = torch.autograd.grad(sdf.sum(), q)
+                with torch.no_grad():
+                    use = valid & (sdf.abs() < o.max_residual)
+                    if int(use.sum()) < 6:
+                        return pose, iterations, "few-valid"
+                    r = sdf[use].double()
+                    g = grad[use].double()
+                    qq = q[use].double()
+                    J = torch.cat((g, torch.cross(qq, g, dim=1)), dim=1)  # (M, 6)
+                    w = robust_weights(r, o.robust_kernel, o.kernel_scale)
+                    H = (J * w[:, None]).T @ J
+                    b = (J * w[:, None]).T @ r
+                    scale = torch.diagonal(H).clamp_min(1e-12)
+                    Hn = H / torch.sqrt(scale[:, None] * scale[None, :])
+                    if float(torch.linalg.eigvalsh(Hn)[0]) < o.min_hessian_eig:
+                        return pose, iterations, "degenerate"
+                    H = H + o.damping * torch.diag(scale)
+                    delta = -torch.linalg.solve(H, b)
+                    pose = se3_exp(delta) @ pose
+                    if float(delta.abs().max()) < o.converged_step:
+                        break
+        return pose, iterations, ""
+
+    def _gradient_descent(self, points: torch.Tensor, pose: torch.Tensor) -> tuple[torch.Tensor, int, str]:
+        o = self.options
+        xi = torch.zeros(6, dtype=torch.float64, device=pose.device, requires_grad=True)
+        optimiser = torch.optim.Adam([xi], lr=o.lr)
+        base = pose
+        iterations = 0
+        for levels, n in self.schedule:
+            for _ in range(n):
+                iterations += 1
+                current = se3_exp(xi) @ base
+                q = points @ current[:3, :3].T.float() + current[:3, 3].float()
+                sdf, valid = self.field.sdf(q, levels=levels)
+                use = valid & (sdf.detach().abs() < o.max_residual)
+                if int(use.sum()) < 6:
+                    return (se3_exp(xi) @ base).detach(), iterations, "few-valid"
+                r = sdf[use]
+                w = robust_weights(r.detach(), o.robust_kernel, o.kernel_scale)
+                loss = (w * r * r).sum() / w.sum()
+                optimiser.zero_grad()
+                loss.backward()
+                optimiser.step()
+        return (se3_exp(xi) @ base).detach(), iterations, ""
