@@ -1,0 +1,316 @@
+"""Mesh / map quality against a ground-truth mesh or point cloud: the SHINE-Mapping / PIN-SLAM protocol.
+
+Steps (every threshold an option, defaults as in SHINE-Mapping's MaiCity evaluation):
+
+1. meshes are sampled uniformly (`sample_points_uniformly`, `sample_density` points per m² up to
+   `max_points`, or exactly `sample_points`); point clouds are used as they are;
+2. the prediction is cropped to the ground truth's axis-aligned bounding box, enlarged by `crop_margin`
+   on every axis (SHINE pads only z, by the voxel size; a margin on all axes is the same for real maps and
+   lets analytic tests with flat ground truth work);
+3. both sides are voxel-down-sampled to `voxel` (2 cm), so that dense and sparse regions weigh alike;
+4. nearest-neighbour distances both ways with Open3D's batched `compute_point_cloud_distance`:
+   `d_pred` (each predicted point to the ground truth) and `d_gt` (each ground-truth point to the
+   prediction);
+5. accuracy = mean `d_pred` over the predicted points with `d_pred <= acc_trunc` (0.2 m); the others are
+   *ignored* and counted (`ignored`, `ignored_percent`); completeness = mean of `min(d_gt, comp_trunc)`
+   (2 m) over all ground-truth points;
+6. Chamfer-L1 = ½(accuracy + completeness); Chamfer-L2 = √(½(mean d_pred² + mean d_gt²)) over exactly the
+   same distances as accuracy and completeness (inlier `d_pred`, clamped `d_gt`), as SHINE computes it;
+7. precision = share of the accuracy inliers with `d_pred < threshold` (0.1 m; SHINE's definition, so
+   figures compare), recall = share of ground-truth points with `d_gt < threshold`, F-score = their
+   harmonic mean; `precision_all` (over every cropped predicted point, outliers included) is reported
+   too, because SHINE's precision cannot see outliers beyond `acc_trunc`.
+
+Frames: the prediction and the ground truth are compared as they are, in the same coordinates. A run's
+`mesh.ply` is in nfslam's LiDAR world (first scan's LiDAR frame); for the simulator and MaiCity the
+ground-truth map is in that frame too. Another dataset's map in another frame must be transformed first.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import os
+from collections.abc import Iterator
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from nfslam.errors import InputError
+
+if TYPE_CHECKING:
+    import open3d
+
+
+@dataclass
+class MeshEvalOptions:
+    """The protocol's knobs; defaults reproduce SHINE-Mapping / PIN-SLAM's MaiCity set-up."""
+
+    voxel: float = 0.02
+    acc_trunc: float = 0.2
+    comp_trunc: float = 2.0
+    threshold: float = 0.1
+    crop: bool = True
+    crop_margin: float = 0.02
+    sample_density: float = 10_000.0  # points per m² of mesh surface (4 per 2 cm voxel face)
+    sample_points: int | None = None  # exact count per mesh; overrides the density
+    max_points: int = 10_000_000  # SHINE's fixed sample count, used here as a ceiling
+    seed: int = 0  # Open3D's sampler is random; fixed so that reruns give the same figures
+
+    def check(self) -> None:
+        for name in ("acc_trunc", "comp_trunc", "threshold"):
+            if getattr(self, name) <= 0:
+                raise InputError(None, f"{name.replace('_', '-')} must be positive")
+        if self.voxel < 0 or self.crop_margin < 0 or self.sample_density <= 0:
+            raise InputError(None, "voxel, crop margin must be ≥ 0 and the sample density > 0")
+        if self.sample_points is not None and self.sample_points <= 0:
+            raise InputError(None, "sample-points must be positive")
+
+
+@dataclass
+class Geometry:
+    """A PLY (or PCD, …) as points to evaluate, with what it was."""
+
+    path: Path
+    kind: str  # "mesh" or "cloud"
+    points: np.ndarray  # (N, 3) float64, sampled for meshes
+    vertices: int
+    triangles: int
+    area: float | None = None
+
+
+@dataclass
+class MeshResult:
+    """The figures eval-mesh reports, in metres and percent; `as_dict` is metrics.json's "mesh" entry."""
+
+    pred: Path
+    gt: Path
+    accuracy: float
+    completeness: float
+    chamfer_l1: float
+    chamfer_l2: float
+    precision: float
+    recall: float
+    fscore: float
+    precision_all: float
+    ignored: int
+    ignored_percent: float
+    pred_points: int  # after crop and voxel down-sampling
+    gt_points: int
+    cropped: int  # predicted points removed by the bounding-box crop
+    pred_kind: str
+    gt_kind: str
+    options: MeshEvalOptions
+    d_pred: np.ndarray = field(repr=False)
+    pred_xyz: np.ndarray = field(repr=False)
+    notes: list[str] = field(default_factory=list)
+
+    def as_dict(self) -> dict:
+        keys = (
+            "accuracy", "completeness", "chamfer_l1", "chamfer_l2", "precision", "recall", "fscore",
+            "precision_all", "ignored", "ignored_percent", "pred_points", "gt_points", "cropped",
+            "pred_kind", "gt_kind",
+        )  # fmt: skip
+        out: dict[str, Any] = {k: getattr(self, k) for k in keys}
+        out["units"] = {"distances": "m", "precision/recall/fscore": "%"}
+        out["pred_file"] = str(self.pred)
+        out["gt_file"] = str(self.gt)
+        out["options"] = asdict(self.options)
+        out["notes"] = list(self.notes)
+        return out
+
+
+@contextlib.contextmanager
+def _quiet_native_output() -> Iterator[None]:
+    """Silence Open3D's (and RPly's) C-level messages: a bad file must give one line, ours, not theirs."""
+    import sys
+
+    import open3d as o3d
+
+    sys.stdout.flush()
+    sys.stderr.flush()
+    saved = [os.dup(1), os.dup(2)]
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    try:
+        for fd in (1, 2):
+            os.dup2(devnull, fd)
+        with o3d.utility.VerbosityContextManager(o3d.utility.VerbosityLevel.Error):
+            yield
+    finally:
+        for fd, copy in zip((1, 2), saved, strict=True):
+            os.dup2(copy, fd)
+            os.close(copy)
+        os.close(devnull)
+
+
+def _check_file(path: Path) -> None:
+    if not path.exists():
+        raise InputError(path, "does not exist")
+    if not path.is_file():
+        raise InputError(path, "is not a file")
+    if path.stat().st_size == 0:
+        raise InputError(path, "is empty")
+    if not os.access(path, os.R_OK):
+        raise InputError(path, "is not readable")
+
+
+def sample_count(area: float, options: MeshEvalOptions) -> int:
+    """How many points to sample on a mesh of `area` m²."""
+    if options.sample_points is not None:
+        return int(options.sample_points)
+    return int(max(1, min(options.max_points, math.ceil(area * options.sample_density))))
+
+
+def load_geometry(path: Path, options: MeshEvalOptions, seed_offset: int = 0) -> Geometry:
+    """Read a mesh (sampled uniformly) or a point cloud; InputError for anything Open3D cannot use.
+
+    The sampler is seeded with `options.seed + seed_offset`: predictions use offset 1, so that two copies
+    of one mesh are sampled independently (as two different meshes would be), not point for point alike.
+    """
+    import open3d as o3d
+
+    path = Path(path)
+    _check_file(path)
+    with _quiet_native_output():
+        mesh = o3d.io.read_triangle_mesh(str(path))
+    if len(mesh.triangles) > 0:
+        area = float(mesh.get_surface_area())
+        if not np.isfinite(np.asarray(mesh.vertices)).all():
+            raise InputError(path, "mesh has NaN or infinite vertices")
+        if area <= 0:
+            raise InputError(path, "mesh has zero surface area")
+        o3d.utility.random.seed(options.seed + seed_offset)
+        pcd = mesh.sample_points_uniformly(number_of_points=sample_count(area, options))
+        return Geometry(path, "mesh", np.asarray(pcd.points), len(mesh.vertices), len(mesh.triangles), area)
+    with _quiet_native_output():
+        pcd = o3d.io.read_point_cloud(str(path))
+    points = np.asarray(pcd.points)
+    if len(points) == 0:
+        raise InputError(path, "holds no points or triangles (not a readable PLY/PCD/XYZ mesh or point cloud)")
+    finite = np.isfinite(points).all(axis=1)
+    if not finite.all():
+        raise InputError(path, f"holds {int((~finite).sum())} NaN or infinite points")
+    return Geometry(path, "cloud", points, len(points), 0)
+
+
+def _cloud(points: np.ndarray) -> open3d.geometry.PointCloud:
+    import open3d as o3d
+
+    return o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.asarray(points, dtype=np.float64)))
+
+
+def evaluate_points(
+    pred: np.ndarray, gt: np.ndarray, options: MeshEvalOptions | None = None
+) -> tuple[dict[str, Any], np.ndarray, np.ndarray]:
+    """Steps 2–7 on raw point arrays: (figures, per-point d_pred, the evaluated predicted points)."""
+    import open3d as o3d
+
+    o = options or MeshEvalOptions()
+    pred_pcd, gt_pcd = _cloud(pred), _cloud(gt)
+    n_before = len(pred_pcd.points)
+    if o.crop:
+        box = gt_pcd.get_axis_aligned_bounding_box()
+        margin = np.full(3, o.crop_margin)
+        box = o3d.geometry.AxisAlignedBoundingBox(box.get_min_bound() - margin, box.get_max_bound() + margin)
+        pred_pcd = pred_pcd.crop(box)
+    cropped = n_before - len(pred_pcd.points)
+    if o.voxel > 0:
+        pred_pcd = pred_pcd.voxel_down_sample(o.voxel)
+        gt_pcd = gt_pcd.voxel_down_sample(o.voxel)
+    if len(pred_pcd.points) == 0:
+        return {"empty": True, "cropped": cropped}, np.empty(0), np.empty((0, 3))
+
+    d_pred = np.asarray(pred_pcd.compute_point_cloud_distance(gt_pcd), dtype=np.float64)
+    d_gt = np.asarray(gt_pcd.compute_point_cloud_distance(pred_pcd), dtype=np.float64)
+    inlier = d_pred <= o.acc_trunc
+    d_acc = d_pred[inlier]
+    d_comp = np.minimum(d_gt, o.comp_trunc)
+
+    accuracy = float(d_acc.mean()) if len(d_acc) else float("nan")
+    completeness = float(d_comp.mean())
+    precision = float((d_acc < o.threshold).mean() * 100.0) if len(d_acc) else 0.0
+    recall = float((d_gt < o.threshold).mean() * 100.0)
+    fscore = 0.0 if precision + recall == 0 else 2.0 * precision * recall / (precision + recall)
+    figures = {
+        "accuracy": accuracy,
+        "completeness": completeness,
+        "chamfer_l1": 0.5 * (accuracy + completeness),
+        "chamfer_l2": math.sqrt(0.5 * (float(np.mean(d_acc**2)) + float(np.mean(d_comp**2))))
+        if len(d_acc)
+        else float("nan"),
+        "precision": precision,
+        "recall": recall,
+        "fscore": float(fscore),
+        "precision_all": float((d_pred < o.threshold).mean() * 100.0),
+        "ignored": int((~inlier).sum()),
+        "ignored_percent": float((~inlier).mean() * 100.0),
+        "pred_points": len(d_pred),
+        "gt_points": len(d_gt),
+        "cropped": int(cropped),
+    }
+    return figures, d_pred, np.asarray(pred_pcd.points)
+
+
+def evaluate_geometries(g_pred: Geometry, g_gt: Geometry, options: MeshEvalOptions | None = None) -> MeshResult:
+    """The protocol on two loaded geometries (load the ground truth once to compare several predictions)."""
+    o = options or MeshEvalOptions()
+    figures, d_pred, xyz = evaluate_points(g_pred.points, g_gt.points, o)
+    if figures.get("empty"):
+        raise InputError(
+            g_pred.path,
+            f"no point of the prediction lies inside the ground truth's bounding box ({g_gt.path}); "
+            "are both in the same frame?",
+        )
+    notes = []
+    for g in (g_pred, g_gt):
+        if g.kind == "mesh" and o.sample_points is None and g.area is not None:
+            wanted = math.ceil(g.area * o.sample_density)
+            if wanted > o.max_points:
+                notes.append(f"{g.path.name}: sampled {o.max_points} points (density cap; {wanted} wanted)")
+    if figures["accuracy"] != figures["accuracy"]:
+        notes.append(f"every predicted point is farther than {o.acc_trunc} m from the ground truth")
+    return MeshResult(
+        pred=g_pred.path, gt=g_gt.path, pred_kind=g_pred.kind, gt_kind=g_gt.kind, options=o,
+        d_pred=d_pred, pred_xyz=xyz, notes=notes, **figures,
+    )  # fmt: skip
+
+
+def evaluate_mesh(pred: Path, gt: Path, options: MeshEvalOptions | None = None) -> MeshResult:
+    """Accuracy, completeness, Chamfer-L1/L2, precision/recall/F-score of `pred` against `gt` (files)."""
+    o = options or MeshEvalOptions()
+    o.check()
+    g_gt = load_geometry(Path(gt), o)
+    g_pred = load_geometry(Path(pred), o, seed_offset=1)
+    return evaluate_geometries(g_pred, g_gt, o)
+
+
+def save_errors(result: MeshResult, path: Path) -> Path:
+    """The evaluated predicted points coloured by their distance to the ground truth (0 → acc_trunc on the
+    'jet' map; ignored outliers saturate), with the distance itself as a float `error` property."""
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import open3d as o3d
+    from matplotlib import colormaps
+
+    path = Path(path)
+    if path.suffix.lower() != ".ply":
+        raise InputError(path, "--save-errors writes a PLY file: give a name ending in .ply")
+    if not path.parent.is_dir():
+        raise InputError(path.parent, "folder for --save-errors does not exist")
+    scaled = np.clip(result.d_pred / result.options.acc_trunc, 0.0, 1.0)
+    colors = (colormaps["jet"](scaled)[:, :3] * 255).round().astype(np.uint8)
+    pcd = o3d.t.geometry.PointCloud(o3d.core.Tensor(result.pred_xyz.astype(np.float32)))
+    pcd.point["colors"] = o3d.core.Tensor(colors)
+    pcd.point["error"] = o3d.core.Tensor(result.d_pred.astype(np.float32)[:, None])
+    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}.ply")
+    try:
+        if not o3d.t.io.write_point_cloud(str(tmp), pcd):
+            raise InputError(path, "Open3D could not write the file")
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+    return path
