@@ -243,6 +243,14 @@ def pair_from_files(
     )
 
 
+def _dataset_label(info: dict) -> str | None:
+    """What the table calls the dataset: the sequence name less its id (`sim-town` for `sim-town-00`)."""
+    name, seq = str(info.get("name") or ""), info.get("sequence")
+    if seq is not None and name.endswith(f"-{seq}"):
+        return name[: -len(f"-{seq}")]
+    return info.get("dataset")
+
+
 def pair_from_run(
     run: Run, gt_file: Path | None = None, fmt: str = "auto", allow_partial: bool = False, max_diff: float = 0.01
 ) -> TrajectoryPair:
@@ -279,7 +287,7 @@ def pair_from_run(
         est=est,
         name=run.name,
         method=run.method,
-        dataset=run.info.get("dataset"),
+        dataset=_dataset_label(run.info),
         sequence=None if run.info.get("sequence") is None else str(run.info.get("sequence")),
         gt_file=gt_file,
         est_file=est_file,
