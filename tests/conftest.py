@@ -39,3 +39,13 @@ def run_cli(*args: str | Path, cwd: Path | None = None, env: dict | None = None)
         env=full_env,
         timeout=600,
     )
+
+
+@pytest.fixture(scope="session")
+def sim_tiny(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The simulator's `tiny` preset (seed 0), written once per test session in the KITTI layout."""
+    from nfslam.simulate import PRESETS, simulate
+
+    out = tmp_path_factory.mktemp("sim") / "tiny"
+    simulate(out, PRESETS["tiny"])
+    return out

@@ -50,3 +50,17 @@ def test_baseline_on_kitti_tiny(method: str, kitti_tiny: Path, tmp_path: Path) -
     a = runs["official"].sequence().from_gt_file_frame(runs["official"].poses)
     b = runs["semantickitti"].sequence().from_gt_file_frame(runs["semantickitti"].poses)
     np.testing.assert_allclose(np.linalg.inv(a[0]) @ a, np.linalg.inv(b[0]) @ b, atol=1e-9)
+
+
+# Simulated tiny preset (seed 0, clean scans, exact ground truth); measured: kiss-icp 0.079 m, icp 0.034 m.
+SIM_BOUNDS = {"kiss-icp": 0.15, "icp": 0.08}
+
+
+@pytest.mark.parametrize("method", ["kiss-icp", "icp"])
+def test_baseline_on_simulated_tiny(method: str, sim_tiny: Path, tmp_path: Path) -> None:
+    seq = open_sequence("kitti", sim_tiny, "00")
+    assert seq.name == "sim-tiny-00" and not seq.options["vertical_correction"]
+    run = Run.load(run_baseline(method, seq, tmp_path / method, load_baseline_settings()))
+    assert len(run.poses) == len(seq) == 40
+    error = ate_rmse(run.poses, seq.to_gt_file_frame(seq.gt_poses))
+    assert error < SIM_BOUNDS[method], f"{method}: ATE {error:.3f} m"
