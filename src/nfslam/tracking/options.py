@@ -20,6 +20,8 @@ class TrackingOptions:
     max_residual: float = 0.8  # m; points whose |sdf| exceeds this are not used in a step
     lr: float = 0.01  # gd: Adam step size on the twist
     damping: float = 1e-4  # gn: Levenberg–Marquardt damping, relative to the Hessian diagonal
+    max_step_translation: float = 0.3  # m; gn trust region per iteration
+    max_step_rotation: float = 0.05  # rad; gn trust region per iteration
     converged_step: float = 1e-4  # stop a level early when the step is below this (m / rad)
     # failure checks: fall back to the prediction (and flag the frame) when any trips
     min_valid_ratio: float = 0.2  # fraction of points inside the allocated field

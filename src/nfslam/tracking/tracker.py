@@ -103,10 +103,25 @@ class Tracker:
             return TrackResult(initial, iterations, valid, residual, start_residual, flags)
         return TrackResult(pose, iterations, valid, residual, start_residual, "")
 
+    def _robust_cost(self, points: torch.Tensor, pose: torch.Tensor, levels: int) -> float:
+        """Mean bounded robust cost over ALL points: unmapped or far points cost the kernel's maximum (1),
+        so costs of two poses are comparable even where their valid sets differ."""
+        o = self.options
+        with torch.no_grad():
+            _, sdf, valid = self._residuals(points, pose, levels, need_grad=False)
+        k2 = o.kernel_scale**2
+        r2 = sdf.double() ** 2
+        cost = torch.where(valid & (sdf.abs() < o.max_residual), r2 / (k2 + r2), torch.ones_like(r2))
+        return float(cost.mean())
+
     def _gauss_newton(self, points: torch.Tensor, pose: torch.Tensor) -> tuple[torch.Tensor, int, str]:
+        """Levenberg–Marquardt: a step that raises the robust cost is refused and the damping raised;
+        steps are clamped to a trust region so that one bad linearisation cannot throw the pose off the map."""
         o = self.options
         iterations = 0
         for levels, n in self.schedule:
+            lam = o.damping
+            cost = self._robust_cost(points, pose, levels)
             for _ in range(n):
                 iterations += 1
                 q, sdf, valid = self._residuals(points, pose, levels, need_grad=True)
@@ -126,11 +141,21 @@ class Tracker:
                     Hn = H / torch.sqrt(scale[:, None] * scale[None, :])
                     if float(torch.linalg.eigvalsh(Hn)[0]) < o.min_hessian_eig:
                         return pose, iterations, "degenerate"
-                    H = H + o.damping * torch.diag(scale)
-                    delta = -torch.linalg.solve(H, b)
-                    pose = se3_exp(delta) @ pose
-                    if float(delta.abs().max()) < o.converged_step:
-                        break
+                    delta = -torch.linalg.solve(H + lam * torch.diag(scale), b)
+                    # trust region: at most max_step_translation metres and max_step_rotation radians
+                    t_norm, r_norm = float(delta[:3].norm()), float(delta[3:].norm())
+                    shrink = min(
+                        1.0, o.max_step_translation / max(t_norm, 1e-12), o.max_step_rotation / max(r_norm, 1e-12)
+                    )
+                    delta = delta * shrink
+                    candidate = se3_exp(delta) @ pose
+                    new_cost = self._robust_cost(points, candidate, levels)
+                    if new_cost <= cost:
+                        pose, cost, lam = candidate, new_cost, max(lam / 3.0, 1e-7)
+                        if float(delta.abs().max()) < o.converged_step:
+                            break
+                    else:
+                        lam = min(lam * 4.0, 1e4)
         return pose, iterations, ""
 
     def _gradient_descent(self, points: torch.Tensor, pose: torch.Tensor) -> tuple[torch.Tensor, int, str]:

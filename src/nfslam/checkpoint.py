@@ -1,0 +1,44 @@
+"""Checkpoints of a SLAM run: the field, the optimiser states and the poses so far, written atomically.
+
+A checkpoint is one `torch.save` file beside the run's outputs. It is written under a temporary name and
+renamed into place, so a run killed while writing keeps the previous checkpoint intact; `--resume`
+continues from the last one and, because every random generator's state is in it, ends with the same
+result as an uninterrupted run.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from nfslam.errors import InputError
+
+CHECKPOINT = "checkpoint.pt"
+FORMAT = 1
+
+
+def save_checkpoint(path: Path, state: dict[str, Any]) -> None:
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    try:
+        torch.save({"format": FORMAT, **state}, tmp)
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+
+
+def load_checkpoint(path: Path) -> dict[str, Any]:
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(path, "no checkpoint to resume from (the run wrote none yet)")
+    try:
+        state = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as exc:  # a truncated or foreign file: torch raises many kinds
+        raise InputError(path, f"cannot read checkpoint: {str(exc).splitlines()[0]}") from None
+    if not isinstance(state, dict) or state.get("format") != FORMAT:
+        raise InputError(path, "is not an nfslam checkpoint of this version")
+    return state

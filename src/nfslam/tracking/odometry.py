@@ -1,0 +1,57 @@
+"""The tracking step of the SLAM loop: constant-velocity prediction, then the field tracker.
+
+Keeps the estimated trajectory so far (the prediction needs the last two poses) and what each frame's
+tracking reported, so the pipeline only asks "where is this scan?".
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from nfslam.geometry.voxel import voxel_downsample
+from nfslam.tracking.options import TrackingOptions
+from nfslam.tracking.tracker import SignedDistanceField, Tracker, TrackResult
+
+
+def constant_velocity(poses: list[np.ndarray], origin: np.ndarray) -> np.ndarray:
+    """Next pose if the last relative motion repeats; the origin before any pose, the last pose after one."""
+    if not poses:
+        return origin.copy()
+    if len(poses) == 1:
+        return poses[-1].copy()
+    delta = np.linalg.inv(poses[-2]) @ poses[-1]
+    return poses[-1] @ delta
+
+
+class FieldOdometry:
+    """Poses of consecutive scans from a field that the mapper trains with them as they come."""
+
+    def __init__(self, field: SignedDistanceField, options: TrackingOptions, origin: np.ndarray | None = None):
+        self.options = options
+        self.tracker = Tracker(field, options)
+        self.origin = np.eye(4) if origin is None else np.asarray(origin, dtype=np.float64)
+        self.poses: list[np.ndarray] = []
+        self.device = getattr(field, "device", torch.device("cpu"))
+
+    def tracking_points(self, points: np.ndarray, index: int) -> torch.Tensor:
+        """The scan down-sampled for tracking, at most `max_points` of it (a subset fixed by the frame index,
+        so a resumed run picks the same points)."""
+        pts = torch.as_tensor(points, dtype=torch.float32, device=self.device)
+        pts = voxel_downsample(pts, self.options.voxel_size)
+        if pts.shape[0] > self.options.max_points:
+            g = torch.Generator().manual_seed(self.options.seed * 1_000_003 + index)
+            keep = torch.randperm(pts.shape[0], generator=g)[: self.options.max_points].to(pts.device)
+            pts = pts[keep]
+        return pts
+
+    def estimate(self, points: np.ndarray, index: int) -> tuple[np.ndarray, TrackResult | None]:
+        """The pose of the next scan (and the tracker's report; None for the first scan, which is the origin)."""
+        prediction = constant_velocity(self.poses, self.origin)
+        if not self.poses:
+            return prediction, None
+        result = self.tracker.track(self.tracking_points(points, index), torch.as_tensor(prediction))
+        return result.pose.cpu().numpy().astype(np.float64), result
+
+    def accept(self, pose: np.ndarray) -> None:
+        self.poses.append(np.asarray(pose, dtype=np.float64))
