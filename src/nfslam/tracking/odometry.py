@@ -24,6 +24,12 @@ def constant_velocity(poses: list[np.ndarray], origin: np.ndarray) -> np.ndarray
     return poses[-1] @ delta
 
 
+def _translation(dx: float) -> np.ndarray:
+    T = np.eye(4)
+    T[0, 3] = dx
+    return T
+
+
 class FieldOdometry:
     """Poses of consecutive scans from a field that the mapper trains with them as they come."""
 
@@ -50,8 +56,15 @@ class FieldOdometry:
         prediction = constant_velocity(self.poses, self.origin)
         if not self.poses:
             return prediction, None
-        result = self.tracker.track(self.tracking_points(points, index), torch.as_tensor(prediction))
-        return result.pose.cpu().numpy().astype(np.float64), result
+        pts = self.tracking_points(points, index)
+        guesses = [prediction]
+        if len(self.poses) == 1:
+            # No velocity yet: a vehicle may already be moving at speed, farther than the field's truncation
+            # band reaches. Start also from a few forward/backward offsets (sensor x axis) and keep the best.
+            guesses += [prediction @ _translation(dx) for dx in self.options.first_frame_offsets]
+        results = [self.tracker.track(pts, torch.as_tensor(g)) for g in guesses]
+        best = min(results, key=lambda r: (bool(r.flags), r.residual / max(r.valid_ratio, 1e-6)))
+        return best.pose.cpu().numpy().astype(np.float64), best
 
     def accept(self, pose: np.ndarray) -> None:
         self.poses.append(np.asarray(pose, dtype=np.float64))

@@ -28,4 +28,6 @@ class TrackingOptions:
     max_correction: float = 2.0  # m; a correction larger than this from the prediction is a divergence
     max_residual_growth: float = 1.5  # final robust residual / initial one above this is a divergence
     min_hessian_eig: float = 1e-3  # gn: smallest eigenvalue of the normalised Hessian (degeneracy)
+    # m along the sensor's x axis: extra starting guesses for the second scan, when no velocity is known
+    first_frame_offsets: list[float] = field(default_factory=lambda: [0.5, 1.0, 1.5, -0.5])
     seed: int = 0
