@@ -57,7 +57,7 @@ def test_recovers_half_metre_five_degrees_on_exact_sdf(optimizer: str, schedule:
     true = se3_exp(torch.tensor([1.0, -0.5, 1.5, 0.0, 0.0, 0.3], dtype=torch.float64))
     scan = room_scan(true)
     start = perturbation(0.5, 5.0) @ true
-    options = TrackingOptions(optimizer=optimizer, schedule=schedule, lr=0.02, kernel_scale=0.3, max_residual=1.5)
+    options = TrackingOptions(optimizer=optimizer, schedule=schedule, lr=0.02, lr_rotation=0.005, kernel_scale=0.3)
     result = Tracker(RoomField(), options).track(scan, start)
     assert result.flags == ""
     t_err, r_err = pose_error(result.pose, true)

@@ -36,7 +36,8 @@ def load_checkpoint(path: Path) -> dict[str, Any]:
     if not path.is_file():
         raise InputError(path, "no checkpoint to resume from (the run wrote none yet)")
     try:
-        state = torch.load(path, map_location="cpu", weights_only=True)
+        # The file holds pickled nfslam objects (field, mapper, odometry) that this run itself wrote.
+        state = torch.load(path, map_location="cpu", weights_only=False)
     except Exception as exc:  # a truncated or foreign file: torch raises many kinds
         raise InputError(path, f"cannot read checkpoint: {str(exc).splitlines()[0]}") from None
     if not isinstance(state, dict) or state.get("format") != FORMAT:

@@ -30,16 +30,12 @@ def method_runner(method: str, baseline_config: Path | None = None) -> Runner | 
 
         return run
     if method == "nfslam":
-        try:
-            from nfslam.pipeline import run_slam  # noqa: F401  (tracking + mapping, when present)
-        except ImportError:
-            return "nfslam SLAM (tracking in the field) is not in this version yet; only mapping with given poses"
         return _nfslam_runner()
     return f"unknown method '{method}'"
 
 
 def _nfslam_runner() -> Runner:
-    from nfslam.pipeline import run_slam
+    from nfslam.runner import run_slam
 
     def run(sequence: Sequence, run_dir: Path, frames: tuple[int, int], on_frame: Callable[[int], None]) -> Path:
         return run_slam(sequence, run_dir, frames=frames, on_frame=on_frame, overwrite=True)

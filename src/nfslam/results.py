@@ -47,7 +47,7 @@ MESH = "mesh.ply"
 METRICS = "metrics.json"
 TIMING_COLUMNS = ("frame", "track_ms", "map_ms", "points", "flags")
 STATUSES = ("running", "complete", "interrupted", "failed")
-RUN_FILES = (RUN_FILE, POSES_KITTI, POSES_TUM, TIMINGS, MESH, METRICS, "ate.png")
+RUN_FILES = (RUN_FILE, POSES_KITTI, POSES_TUM, TIMINGS, MESH, METRICS, "ate.png", "checkpoint.pt")
 _VERSIONED = {
     "nfslam": ("nfslam",),
     "torch": ("torch",),
@@ -176,7 +176,11 @@ class RunWriter:
         frames: tuple[int, int] | None = None,
         tag: str | None = None,
         overwrite: bool = False,
+        resume_frames: int | None = None,
     ) -> None:
+        """`resume_frames=k` continues an existing run of the same method: its first k frames are kept
+        (lines past them, written after the checkpoint the run resumes from, are dropped) and new frames
+        are appended."""
         self.run_dir = Path(run_dir)
         self.sequence = sequence
         self.method = method
@@ -191,6 +195,9 @@ class RunWriter:
 
         if self.run_dir.exists() and not self.run_dir.is_dir():
             raise InputError(self.run_dir, "exists and is not a directory")
+        if resume_frames is not None:
+            self._reopen(config, int(resume_frames))
+            return
         existing = [self.run_dir / f for f in RUN_FILES if (self.run_dir / f).exists()]
         if existing and not overwrite:
             what = _describe_existing(self.run_dir)
@@ -220,6 +227,28 @@ class RunWriter:
         self._tum = open(self.run_dir / POSES_TUM, "w", buffering=1)  # noqa: SIM115
         self._timings = open(self.run_dir / TIMINGS, "w", buffering=1, newline="")  # noqa: SIM115
         self._timings.write(",".join(TIMING_COLUMNS) + "\n")
+
+    def _reopen(self, config: dict, keep: int) -> None:
+        try:
+            info = yaml.safe_load((self.run_dir / RUN_FILE).read_text())
+        except (OSError, yaml.YAMLError) as exc:
+            raise InputError(self.run_dir / RUN_FILE, f"cannot resume: {str(exc).splitlines()[0]}") from None
+        if not isinstance(info, dict) or info.get("method") != self.method:
+            raise InputError(self.run_dir, f"cannot resume: it does not hold a '{self.method}' run")
+        if list(info.get("frames") or []) != list(self.frames):
+            raise InputError(self.run_dir, f"cannot resume: it was run on frames {info.get('frames')}")
+        for name, header in ((POSES_KITTI, 0), (POSES_TUM, 0), (TIMINGS, 1)):
+            path = self.run_dir / name
+            lines = path.read_text().splitlines(keepends=True) if path.is_file() else []
+            if len(lines) < keep + header:
+                raise InputError(path, f"holds {len(lines) - header} frames, fewer than the checkpoint's {keep}")
+            atomic_write_text(path, "".join(lines[: keep + header]))
+        self.info = {**info, "status": "running", "finished": None, "config": to_plain(config)}
+        self.count = keep
+        self._write_info()
+        self._kitti = open(self.run_dir / POSES_KITTI, "a", buffering=1)  # noqa: SIM115
+        self._tum = open(self.run_dir / POSES_TUM, "a", buffering=1)  # noqa: SIM115
+        self._timings = open(self.run_dir / TIMINGS, "a", buffering=1, newline="")  # noqa: SIM115
 
     # -- writing -------------------------------------------------------------------------------------------
     def add_frame(

@@ -1,18 +1,20 @@
 """The run configuration: one typed tree, loaded from a YAML preset in `configs/` plus CLI overrides.
 
 Sections: `dataset` (loader options), `preprocess` (what every method, ours and the baselines, does to a
-scan before using it). Later sections (`field`, `mapping`, `tracking`) hang off the same tree so that
-`run.yaml` records everything a run depended on.
+scan before using it), `field` (the neural map) and `mapping` (its training), and `device`. Later sections
+(`tracking`) hang off the same tree so that `run.yaml` records everything a run depended on.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
 
 from nfslam.config import from_dict, load_yaml, merge, to_dict
 from nfslam.errors import InputError
+from nfslam.tracking.options import TrackingOptions
 
 CONFIG_DIR = Path(__file__).resolve().parents[2] / "configs"
 
@@ -34,9 +36,77 @@ class PreprocessOptions:
 
 
 @dataclass
+class FieldOptions:
+    """The neural field (`nfslam.field.NeuralField`); lists elsewhere run coarse → fine over its levels."""
+
+    resolution: float = 0.25  # m; edge of the finest learnable level (paper: 0.25 KITTI, 0.05 small scenes)
+    levels: int = 3  # learnable levels K, at resolution · (1, 2, 4, ...)
+    feature_dim: int = 3  # F, features per corner
+    hidden_dim: int = 32  # neurons per hidden layer of each level's MLP
+    hidden_layers: int = 2
+    # MLP input: the 8 trilinear-weighted corner features concatenated (paper) or summed (interpolation).
+    corner_inputs: Literal["concat", "sum"] = "concat"
+    extra_channels: int = 0  # outputs besides the SDF (e.g. semantic logits)
+    feature_std: float = 0.01  # std of the random initial features
+    seed: int = 0  # initial features and MLP weights
+
+
+@dataclass
+class ReplayOptions:
+    """Replay of surface points reconstructed from the field near the sensor (paper 3.B)."""
+
+    enabled: bool = True
+    capacity: int = 200_000  # points kept at most
+    radius: float = 30.0  # m around the sensor; points farther away are dropped
+    voxel_size: float = 0.0  # m; one point per voxel in the buffer; 0 = the field's finest resolution
+    points_per_frame: int = 4096  # replayed points added to one frame's training data, at most
+    samples_per_point: int = 2  # samples along the field normal around each replayed point
+
+
+@dataclass
+class MappingOptions:
+    """Training the field from one scan with a known pose (`nfslam.mapping.Mapper`)."""
+
+    iters: int = 50  # optimisation iterations per frame (paper: 50)
+    batch_size: int = 16384  # samples per iteration; 0 = all of the frame's samples
+    voxel_size: float = 0.2  # m; scan down-sampling before sampling
+    dilation: int = 1  # voxels allocated around each newly observed voxel, at every level
+    # m; cloud the target distances are measured to: the cropped scan down-sampled at this size (0: as is)
+    target_voxel_size: float = 0.05
+    surface_samples: int = 3  # per point, along the ray with Gaussian offsets
+    surface_std: float = 0.1  # m, std of those offsets
+    free_samples: int = 2  # per point, between the sensor and the hit
+    free_range: tuple[float, float] = (0.3, 3.0)  # m before the hit where free-space samples fall
+    behind_samples: int = 1  # per point, beyond the hit
+    behind_range: tuple[float, float] = (0.1, 0.4)  # m behind the hit
+    truncation: float = 0.5  # m; targets are clamped to ±truncation
+    # Target distance: to the closest measured point (paper), or to that point's tangent plane ("plane",
+    # normals from `normal_neighbors` neighbours, within `disc_radius` of the point): far less biased where
+    # scan lines are sparse and seen at grazing angles (roads).
+    target: Literal["point", "plane"] = "point"
+    normal_neighbors: int = 12
+    disc_radius: float = 0.5  # m
+    loss: Literal["mse", "bce"] = "mse"  # paper eq. 3; "bce": SHINE-Mapping's sigmoid/BCE
+    bce_scale: float = 0.1  # m; sigmoid scale of the BCE loss
+    lr_features: float = 0.01
+    lr_decoders: float = 0.002
+    # γ_k per level, coarse → fine: importance-weighted feature regularisation (forgetting), larger for
+    # coarse levels so the whole geometry stays while details may still update.
+    reg_weights: list[float] = field(default_factory=lambda: [1.0, 0.3, 0.1])
+    freeze_decoders_after: int = 0  # frames after which the MLPs stop training (0: never)
+    replay: ReplayOptions = field(default_factory=ReplayOptions)
+    seed: int = 0  # sampling randomness
+
+
+@dataclass
 class RunConfig:
     dataset: DatasetOptions = field(default_factory=DatasetOptions)
     preprocess: PreprocessOptions = field(default_factory=PreprocessOptions)
+    # `dataclasses.field` by its full name from here on: this attribute shadows the bare name `field`.
+    field: FieldOptions = dataclasses.field(default_factory=FieldOptions)
+    mapping: MappingOptions = dataclasses.field(default_factory=MappingOptions)
+    tracking: TrackingOptions = dataclasses.field(default_factory=TrackingOptions)
+    device: str = "cpu"  # torch device for the field and the mapper: cpu, cuda, cuda:1, ...
 
 
 def resolve_config_path(name_or_path: str | Path) -> Path:

@@ -12,13 +12,21 @@ class TrackingOptions:
     # gradient, as PIN-SLAM tracks); "gd": the paper's gradient descent (Adam) on the se(3) increment.
     optimizer: Literal["gn", "gd"] = "gn"
     # Coarse-to-fine schedule: iterations with the 1, 2, ..., K coarsest levels active (paper: 20, 20, 40).
-    schedule: list[int] = field(default_factory=lambda: [3, 3, 6])
+    schedule: list[int] = field(default_factory=lambda: [2, 2, 12])
     voxel_size: float = 0.6  # m; the scan is down-sampled to this before tracking
     max_points: int = 8000  # at most this many points per scan (random subset after down-sampling)
+    # ∇sdf for the Gauss–Newton Jacobian: "central" differences over gradient_step (sees the slope of a
+    # field that varies mostly between voxels) or "autograd" (exact within a voxel)
+    gradient: Literal["central", "autograd"] = "central"
+    gradient_step: float = 0.2  # m
     robust_kernel: Literal["geman-mcclure", "huber", "none"] = "geman-mcclure"
-    kernel_scale: float = 0.2  # m; residual scale of the robust kernel
-    max_residual: float = 0.8  # m; points whose |sdf| exceeds this are not used in a step
-    lr: float = 0.01  # gd: Adam step size on the twist
+    kernel_scale: float = 0.1  # m; residual scale of the robust kernel at the last (finest) stage
+    # m; the kernel's scale at the first (coarsest) stage, shrinking geometrically to kernel_scale: a wide
+    # basin while the coarse levels pull the pose in, outlier rejection once all levels are active (0: off)
+    kernel_scale_coarse: float = 0.4
+    max_residual: float = 1.5  # m; points whose |sdf| exceeds this are not used in a step
+    lr: float = 0.01  # gd: Adam step size on the translation (m)
+    lr_rotation: float = 0.002  # gd: Adam step size on the rotation (rad)
     damping: float = 1e-4  # gn: Levenberg–Marquardt damping, relative to the Hessian diagonal
     max_step_translation: float = 0.3  # m; gn trust region per iteration
     max_step_rotation: float = 0.05  # rad; gn trust region per iteration

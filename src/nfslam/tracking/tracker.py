@@ -67,6 +67,26 @@ class Tracker:
         sdf, valid = self.field.sdf(q, levels=levels)
         return q, sdf, valid
 
+    def _residuals_and_gradient(self, points: torch.Tensor, pose: torch.Tensor, levels: int):
+        """Residuals and ∇sdf at the moved points: by autograd, or by central differences over
+        `gradient_step` metres, which sees the slope of a field whose value varies mostly from voxel to
+        voxel (the concatenated-corner MLPs learn such fields) where autograd sees a flat voxel inside."""
+        o = self.options
+        if o.gradient == "autograd":
+            q, sdf, valid = self._residuals(points, pose, levels, need_grad=True)
+            (grad,) = torch.autograd.grad(sdf.sum(), q)
+            return q.detach(), sdf.detach(), valid, grad
+        with torch.no_grad():
+            q, sdf, valid = self._residuals(points, pose, levels, need_grad=False)
+            h = o.gradient_step
+            offsets = torch.eye(3, dtype=q.dtype, device=q.device) * h
+            probe = torch.cat((q[None] + offsets[:, None], q[None] - offsets[:, None])).reshape(-1, 3)
+            s, v = self.field.sdf(probe, levels=levels)
+            s, v = s.reshape(2, 3, -1), v.reshape(2, 3, -1)
+            grad = ((s[0] - s[1]) / (2 * h)).T
+            valid = valid & v.all(dim=(0, 1))
+        return q, sdf, valid, grad
+
     def _robust_mean(self, points: torch.Tensor, pose: torch.Tensor, levels: int) -> tuple[float, float]:
         with torch.no_grad():
             _, sdf, valid = self._residuals(points, pose, levels, need_grad=False)
@@ -103,13 +123,23 @@ class Tracker:
             return TrackResult(initial, iterations, valid, residual, start_residual, flags)
         return TrackResult(pose, iterations, valid, residual, start_residual, "")
 
-    def _robust_cost(self, points: torch.Tensor, pose: torch.Tensor, levels: int) -> float:
+    def _stage_scale(self, stage: int) -> float:
+        """Robust-kernel scale of schedule stage `stage`: from `kernel_scale_coarse` at the first stage down
+        to `kernel_scale` at the last, geometrically (a wide basin first, outlier rejection at the end)."""
+        o = self.options
+        n = len(self.schedule)
+        if n <= 1 or o.kernel_scale_coarse <= 0:
+            return o.kernel_scale
+        f = stage / (n - 1)
+        return float(o.kernel_scale_coarse ** (1 - f) * o.kernel_scale**f)
+
+    def _robust_cost(self, points: torch.Tensor, pose: torch.Tensor, levels: int, scale: float) -> float:
         """Mean bounded robust cost over ALL points: unmapped or far points cost the kernel's maximum (1),
         so costs of two poses are comparable even where their valid sets differ."""
         o = self.options
         with torch.no_grad():
             _, sdf, valid = self._residuals(points, pose, levels, need_grad=False)
-        k2 = o.kernel_scale**2
+        k2 = scale**2
         r2 = sdf.double() ** 2
         cost = torch.where(valid & (sdf.abs() < o.max_residual), r2 / (k2 + r2), torch.ones_like(r2))
         return float(cost.mean())
@@ -119,13 +149,13 @@ class Tracker:
         steps are clamped to a trust region so that one bad linearisation cannot throw the pose off the map."""
         o = self.options
         iterations = 0
-        for levels, n in self.schedule:
+        for stage, (levels, n) in enumerate(self.schedule):
             lam = o.damping
-            cost = self._robust_cost(points, pose, levels)
+            scale = self._stage_scale(stage)
+            cost = self._robust_cost(points, pose, levels, scale)
             for _ in range(n):
                 iterations += 1
-                q, sdf, valid = self._residuals(points, pose, levels, need_grad=True)
-                (grad,) = torch.autograd.grad(sdf.sum(), q)
+                q, sdf, valid, grad = self._residuals_and_gradient(points, pose, levels)
                 with torch.no_grad():
                     use = valid & (sdf.abs() < o.max_residual)
                     if int(use.sum()) < 6:
@@ -134,14 +164,14 @@ class Tracker:
                     g = grad[use].double()
                     qq = q[use].double()
                     J = torch.cat((g, torch.cross(qq, g, dim=1)), dim=1)  # (M, 6)
-                    w = robust_weights(r, o.robust_kernel, o.kernel_scale)
+                    w = robust_weights(r, o.robust_kernel, scale)
                     H = (J * w[:, None]).T @ J
                     b = (J * w[:, None]).T @ r
-                    scale = torch.diagonal(H).clamp_min(1e-12)
-                    Hn = H / torch.sqrt(scale[:, None] * scale[None, :])
+                    diag = torch.diagonal(H).clamp_min(1e-12)
+                    Hn = H / torch.sqrt(diag[:, None] * diag[None, :])
                     if float(torch.linalg.eigvalsh(Hn)[0]) < o.min_hessian_eig:
                         return pose, iterations, "degenerate"
-                    delta = -torch.linalg.solve(H + lam * torch.diag(scale), b)
+                    delta = -torch.linalg.solve(H + lam * torch.diag(diag), b)
                     # trust region: at most max_step_translation metres and max_step_rotation radians
                     t_norm, r_norm = float(delta[:3].norm()), float(delta[3:].norm())
                     shrink = min(
@@ -149,7 +179,7 @@ class Tracker:
                     )
                     delta = delta * shrink
                     candidate = se3_exp(delta) @ pose
-                    new_cost = self._robust_cost(points, candidate, levels)
+                    new_cost = self._robust_cost(points, candidate, levels, scale)
                     if new_cost <= cost:
                         pose, cost, lam = candidate, new_cost, max(lam / 3.0, 1e-7)
                         if float(delta.abs().max()) < o.converged_step:
@@ -160,23 +190,27 @@ class Tracker:
 
     def _gradient_descent(self, points: torch.Tensor, pose: torch.Tensor) -> tuple[torch.Tensor, int, str]:
         o = self.options
-        xi = torch.zeros(6, dtype=torch.float64, device=pose.device, requires_grad=True)
-        optimiser = torch.optim.Adam([xi], lr=o.lr)
+        # Translation and rotation as separate parameters: Adam's step is ~lr per coordinate, and 0.01 m is
+        # a sensible step where 0.01 rad (0.57°, 0.3 m at 30 m range) is not.
+        xt = torch.zeros(3, dtype=torch.float64, device=pose.device, requires_grad=True)
+        xr = torch.zeros(3, dtype=torch.float64, device=pose.device, requires_grad=True)
+        optimiser = torch.optim.Adam([{"params": [xt], "lr": o.lr}, {"params": [xr], "lr": o.lr_rotation}])
         base = pose
         iterations = 0
-        for levels, n in self.schedule:
+        for stage, (levels, n) in enumerate(self.schedule):
+            scale = self._stage_scale(stage)
             for _ in range(n):
                 iterations += 1
-                current = se3_exp(xi) @ base
+                current = se3_exp(torch.cat((xt, xr))) @ base
                 q = points @ current[:3, :3].T.float() + current[:3, 3].float()
                 sdf, valid = self.field.sdf(q, levels=levels)
                 use = valid & (sdf.detach().abs() < o.max_residual)
                 if int(use.sum()) < 6:
-                    return (se3_exp(xi) @ base).detach(), iterations, "few-valid"
+                    return (se3_exp(torch.cat((xt, xr))) @ base).detach(), iterations, "few-valid"
                 r = sdf[use]
-                w = robust_weights(r.detach(), o.robust_kernel, o.kernel_scale)
+                w = robust_weights(r.detach(), o.robust_kernel, scale)
                 loss = (w * r * r).sum() / w.sum()
                 optimiser.zero_grad()
                 loss.backward()
                 optimiser.step()
-        return (se3_exp(xi) @ base).detach(), iterations, ""
+        return (se3_exp(torch.cat((xt, xr))) @ base).detach(), iterations, ""

@@ -1,0 +1,19 @@
+# The simulator's scenes (`nfslam simulate`) and other small, clean scenes: the paper's schedule with the
+# finest level at 0.1 m, scans down-sampled to it, and samples and truncation scaled with it.
+base: paper
+preprocess:
+  min_range: 1.5
+  max_range: 80.0
+field:
+  resolution: 0.1
+mapping:
+  voxel_size: 0.1
+  target_voxel_size: 0.02
+  surface_std: 0.05
+  free_range: [0.1, 1.5]
+  behind_range: [0.05, 0.3]
+  truncation: 0.3
+tracking:
+  optimizer: gn
+  schedule: [2, 2, 12]
+  voxel_size: 0.4

@@ -1,0 +1,234 @@
+"""The map: a sparse multi-level octree of learnable corner features with one tiny MLP per level.
+
+Level 0 is the coarsest (edge `resolution · 2^(K-1)`), level K-1 the finest (edge `resolution`); this
+coarse → fine order is used everywhere (config lists, `levels=k` meaning "the k coarsest levels").
+A query's input to level k's MLP is the 8 corner features of its voxel, each multiplied by the query's
+trilinear weight and concatenated (8·F numbers: the paper's z_j), which the paper found better than
+summing them; the level outputs are added, so finer levels learn what the coarser ones miss.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Literal
+
+import torch
+from torch import nn
+
+from nfslam.field.grid import SparseGrid
+
+if TYPE_CHECKING:
+    from nfslam.runconfig import FieldOptions
+
+CornerInputs = Literal["concat", "sum"]
+
+
+class Decoder(nn.Module):
+    """Per-level MLP: corner inputs → (SDF, extra channels...)."""
+
+    def __init__(self, in_dim: int, hidden_dim: int, hidden_layers: int, out_dim: int) -> None:
+        super().__init__()
+        layers: list[nn.Module] = []
+        dim = in_dim
+        for _ in range(hidden_layers):
+            layers += [nn.Linear(dim, hidden_dim), nn.ReLU()]
+            dim = hidden_dim
+        last = nn.Linear(dim, out_dim)
+        # A level starts by predicting about 0 (small random features, no output bias): when a finer level
+        # joins (coarse to fine), the coarser levels' sum is not shifted by an offset it must unlearn.
+        nn.init.zeros_(last.bias)
+        layers.append(last)
+        self.net = nn.Sequential(*layers)
+
+    def forward(self, z: torch.Tensor) -> torch.Tensor:
+        return self.net(z)
+
+
+@dataclass
+class FieldOutput:
+    """Field values at query points."""
+
+    sdf: torch.Tensor  # (Q,) signed distance, metres (sum of the active levels allocated there)
+    valid: torch.Tensor  # (Q,) bool: allocated at the finest active level (all active levels contribute)
+    covered: torch.Tensor  # (Q,) bool: allocated at the coarsest level (at least one level contributes)
+    extra: torch.Tensor | None  # (Q, E) extra channels (e.g. semantic logits), or None
+
+
+class NeuralField(nn.Module):
+    """Hierarchical neural feature field: sparse corner features per level + one MLP per level."""
+
+    def __init__(
+        self,
+        resolution: float,
+        levels: int = 3,
+        feature_dim: int = 3,
+        hidden_dim: int = 32,
+        hidden_layers: int = 2,
+        extra_channels: int = 0,
+        corner_inputs: CornerInputs = "concat",
+        feature_std: float = 0.01,
+        device: str | torch.device = "cpu",
+        seed: int | None = 0,
+    ) -> None:
+        super().__init__()
+        if resolution <= 0 or levels < 1 or feature_dim < 1:
+            raise ValueError("resolution must be > 0, levels and feature_dim >= 1")
+        if corner_inputs not in ("concat", "sum"):
+            raise ValueError(f"corner_inputs must be 'concat' or 'sum', not {corner_inputs!r}")
+        self.device = torch.device(device)
+        self.resolution = float(resolution)
+        self.num_levels = int(levels)
+        self.feature_dim = int(feature_dim)
+        self.extra_channels = int(extra_channels)
+        self.corner_inputs: CornerInputs = corner_inputs
+        self.feature_std = float(feature_std)
+        self._gen = torch.Generator(device="cpu")
+        if seed is not None:
+            self._gen.manual_seed(seed)
+            torch.manual_seed(seed)  # the decoders' initialisation
+        self.voxel_sizes = [self.resolution * 2 ** (levels - 1 - k) for k in range(levels)]
+        self.grids = [SparseGrid(size, self.device) for size in self.voxel_sizes]
+        in_dim = 8 * feature_dim if corner_inputs == "concat" else feature_dim
+        self.decoders = nn.ModuleList(
+            Decoder(in_dim, hidden_dim, hidden_layers, 1 + extra_channels) for _ in range(levels)
+        )
+        self.features = nn.ParameterList(
+            nn.Parameter(self._init_rows(0)) for _ in range(levels)
+        )  # (capacity, F) per level; rows >= grid.num_corners are not used yet
+        self.to(self.device)
+
+    @classmethod
+    def from_options(cls, options: FieldOptions, device: str | torch.device = "cpu") -> NeuralField:
+        return cls(
+            resolution=options.resolution,
+            levels=options.levels,
+            feature_dim=options.feature_dim,
+            hidden_dim=options.hidden_dim,
+            hidden_layers=options.hidden_layers,
+            extra_channels=options.extra_channels,
+            corner_inputs=options.corner_inputs,
+            feature_std=options.feature_std,
+            device=device,
+            seed=options.seed,
+        )
+
+    # -- allocation ----------------------------------------------------------------------------------------
+    def _init_rows(self, n: int) -> torch.Tensor:
+        rows = torch.randn((n, self.feature_dim), generator=self._gen) * self.feature_std
+        return rows.to(self.device)
+
+    def allocate(self, points: torch.Tensor, dilation: int = 0) -> list[int]:
+        """Allocate, at every level, the voxels containing `points` (N, 3, world frame), plus `dilation`
+        voxels around newly observed ones (see `SparseGrid.allocate`); returns the number of new corner
+        rows per level. Cheap when nothing is new (one sorted look-up per level)."""
+        points = points.to(self.device, torch.float32)
+        added = []
+        for k, grid in enumerate(self.grids):
+            n_new = grid.allocate(points, dilation)
+            if n_new:
+                self._ensure_capacity(k, grid.num_corners)
+            added.append(n_new)
+        return added
+
+    def _ensure_capacity(self, level: int, rows: int) -> None:
+        """Grow level `level`'s feature table to at least `rows` rows, doubling so growth is amortised;
+        new rows get their random initial values here."""
+        old = self.features[level]
+        if rows <= old.shape[0]:
+            return
+        capacity = max(rows, 2 * old.shape[0], 4096)
+        table = torch.cat((old.detach(), self._init_rows(capacity - old.shape[0])), dim=0)
+        self.features[level] = nn.Parameter(table, requires_grad=old.requires_grad)
+
+    # -- evaluation ----------------------------------------------------------------------------------------
+    def lookup(self, points: torch.Tensor, level: int) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """Corner rows (Q, 8), trilinear weights (Q, 8) and allocated mask (Q,) at `level`."""
+        return self.grids[level].lookup(points)
+
+    def corner_inputs_of(self, corner_features: torch.Tensor, weights: torch.Tensor) -> torch.Tensor:
+        """MLP input from the corner features (Q, 8, F) and trilinear weights (Q, 8): the weighted
+        features concatenated (Q, 8F), or summed (Q, F) = plain trilinear interpolation."""
+        z = corner_features * weights[..., None]
+        if self.corner_inputs == "concat":
+            return z.reshape(z.shape[0], -1)
+        return z.sum(dim=1)
+
+    def decode(self, level: int, corner_features: torch.Tensor, weights: torch.Tensor) -> torch.Tensor:
+        """Level `level`'s raw output (Q, 1 + extra) for gathered corner features and weights."""
+        return self.decoders[level](self.corner_inputs_of(corner_features, weights))
+
+    def active_levels(self, levels: int | None) -> int:
+        n = self.num_levels if levels is None else int(levels)
+        if not 1 <= n <= self.num_levels:
+            raise ValueError(f"levels must be in 1..{self.num_levels}, not {levels}")
+        return n
+
+    def forward(self, points: torch.Tensor, levels: int | None = None) -> FieldOutput:
+        """Field at `points` (Q, 3) with the `levels` coarsest levels active (None: all).
+
+        A level contributes only where its voxel is allocated; `valid` marks queries allocated at the
+        finest active level (a finer voxel lies inside an allocated coarser one, so all levels
+        contribute there), `covered` those allocated at the coarsest (some level contributes).
+        Gradients flow to the points (tracking) and to features and MLPs (mapping).
+        """
+        n = self.active_levels(levels)
+        points = points.to(self.device, torch.float32)
+        out = points.new_zeros((points.shape[0], 1 + self.extra_channels))
+        found = covered = torch.zeros(points.shape[0], dtype=torch.bool, device=self.device)
+        for k in range(n):
+            rows, weights, found = self.grids[k].lookup(points)
+            if k == 0:
+                covered = found
+            corner_features = self.features[k].index_select(0, rows.reshape(-1)).view(*rows.shape, -1)
+            level_out = self.decode(k, corner_features, weights)
+            out = out + level_out * found[:, None].to(out.dtype)
+        extra = out[:, 1:] if self.extra_channels else None
+        return FieldOutput(sdf=out[:, 0], valid=found, covered=covered, extra=extra)
+
+    def sdf(self, points: torch.Tensor, levels: int | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+        """(sdf (Q,), valid (Q,)) with only the `levels` coarsest levels active; see `forward`."""
+        result = self.forward(points, levels)
+        return result.sdf, result.valid
+
+    @torch.no_grad()
+    def sdf_batched(self, points: torch.Tensor, levels: int | None = None, batch: int = 262_144) -> torch.Tensor:
+        """SDF values (as `forward`) without gradients, in batches of `batch` queries (bounded memory)."""
+        sdf = torch.empty(points.shape[0], device=self.device)
+        for start in range(0, points.shape[0], batch):
+            sdf[start : start + batch] = self.forward(points[start : start + batch], levels).sdf
+        return sdf
+
+    def contains(self, points: torch.Tensor, level: int = -1) -> torch.Tensor:
+        """(Q,) bool: allocated at `level` (default the finest)."""
+        return self.grids[level].contains(points.to(self.device, torch.float32))
+
+    # -- bookkeeping ---------------------------------------------------------------------------------------
+    def num_voxels(self) -> list[int]:
+        return [g.num_voxels for g in self.grids]
+
+    def num_corners(self) -> list[int]:
+        return [g.num_corners for g in self.grids]
+
+    def memory_bytes(self) -> int:
+        """Bytes held by the map: feature tables (allocated capacity) and voxel/corner index arrays."""
+        total = sum(p.numel() * p.element_size() for p in self.parameters())
+        for g in self.grids:
+            total += sum(t.numel() * t.element_size() for t in g.state().values())
+        return int(total)
+
+    def map_state(self) -> dict:
+        """Everything needed to rebuild the field (`load_map_state`): grids, used feature rows, MLPs."""
+        return {
+            "grids": [g.state() for g in self.grids],
+            "features": [f.detach()[: g.num_corners].clone() for f, g in zip(self.features, self.grids, strict=True)],
+            "decoders": self.decoders.state_dict(),
+        }
+
+    def load_map_state(self, state: dict) -> None:
+        for k, grid in enumerate(self.grids):
+            grid.load_state(state["grids"][k])
+            rows = state["features"][k].to(self.device)
+            self._ensure_capacity(k, rows.shape[0])
+            with torch.no_grad():
+                self.features[k][: rows.shape[0]] = rows
+        self.decoders.load_state_dict(state["decoders"])

@@ -1,0 +1,53 @@
+"""Rigid transforms in torch, batched: applying a 4×4 pose, and the so(3)/se(3) exponential maps.
+
+The mapper only applies known poses; the exponential maps are here for the pose optimiser, which updates
+a pose by a small twist and needs gradients through the update.
+"""
+
+from __future__ import annotations
+
+import torch
+
+
+def transform_points(T: torch.Tensor, points: torch.Tensor) -> torch.Tensor:
+    """`T` (4, 4) applied to `points` (N, 3): R p + t, in the points' dtype."""
+    T = T.to(points.dtype)
+    return points @ T[:3, :3].T + T[:3, 3]
+
+
+def so3_hat(w: torch.Tensor) -> torch.Tensor:
+    """(..., 3) → (..., 3, 3) skew-symmetric matrices with hat(w) v = w × v."""
+    z = torch.zeros_like(w[..., 0])
+    wx, wy, wz = w[..., 0], w[..., 1], w[..., 2]
+    return torch.stack((z, -wz, wy, wz, z, -wx, -wy, wx, z), dim=-1).reshape(*w.shape[:-1], 3, 3)
+
+
+def so3_exp(w: torch.Tensor) -> torch.Tensor:
+    """Rodrigues' formula, (..., 3) → (..., 3, 3); a Taylor series near zero keeps gradients finite."""
+    theta2 = (w * w).sum(-1, keepdim=True)[..., None]
+    theta = torch.sqrt(theta2.clamp_min(1e-24))
+    small = theta2 < 1e-8
+    a = torch.where(small, 1 - theta2 / 6, torch.sin(theta) / theta)
+    b = torch.where(small, 0.5 - theta2 / 24, (1 - torch.cos(theta)) / theta2.clamp_min(1e-24))
+    K = so3_hat(w)
+    eye = torch.eye(3, dtype=w.dtype, device=w.device).expand(K.shape)
+    return eye + a * K + b * (K @ K)
+
+
+def se3_exp(xi: torch.Tensor) -> torch.Tensor:
+    """Twist (..., 6) = (translation ρ, rotation ω) → (..., 4, 4) pose [R, V ρ; 0, 1]."""
+    rho, w = xi[..., :3], xi[..., 3:]
+    theta2 = (w * w).sum(-1, keepdim=True)[..., None]
+    theta = torch.sqrt(theta2.clamp_min(1e-24))
+    small = theta2 < 1e-8
+    b = torch.where(small, 0.5 - theta2 / 24, (1 - torch.cos(theta)) / theta2.clamp_min(1e-24))
+    c = torch.where(small, 1.0 / 6 - theta2 / 120, (theta - torch.sin(theta)) / (theta2 * theta).clamp_min(1e-24))
+    K = so3_hat(w)
+    eye = torch.eye(3, dtype=xi.dtype, device=xi.device).expand(K.shape)
+    R = so3_exp(w)
+    V = eye + b * K + c * (K @ K)
+    T = torch.zeros((*xi.shape[:-1], 4, 4), dtype=xi.dtype, device=xi.device)
+    T[..., :3, :3] = R
+    T[..., :3, 3] = (V @ rho[..., None])[..., 0]
+    T[..., 3, 3] = 1
+    return T

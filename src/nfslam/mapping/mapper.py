@@ -1,0 +1,318 @@
+"""Training the field from one scan with a known pose: the per-frame optimisation schedule.
+
+One `Mapper.update(scan, pose)`:
+
+1. down-sample the scan, move it to the world frame, draw samples along its rays (`sampler`);
+2. allocate the voxels the points and their surface samples touch, at every level;
+3. add replay samples from the buffer of reconstructed nearby surface points (`replay`);
+4. look every sample up once per level (corner rows and trilinear weights do not change during the frame,
+   since mapping does not move the samples) and compute its target distance with a KD-tree;
+5. gather the feature rows this frame touches into small frame-local tables and optimise those with the
+   MLPs for `iters` Adam iterations, coarse to fine: only the coarsest level for the first iters/K, then
+   each finer level joins and its prediction is added. Only touched rows are ever read or written, so an
+   iteration costs O(batch), not O(map): no dense gradient or Adam state over the whole feature table;
+   a fresh Adam per frame (as SHINE-Mapping's incremental mode) needs no global optimiser state;
+6. write the rows back; update the forgetting anchors and importance weights, and the replay buffer.
+
+Forgetting (paper Sec. 3.B): far from the sensor, SHINE-Mapping's regulariser γ_k Σ Ω (w - w_prev)²
+with Ω the accumulated |∂L/∂w| of earlier frames and w_prev the features as the previous frame left them;
+γ_k is per level, larger for coarse ones. Close to the sensor, replay (see `replay`).
+"""
+
+from __future__ import annotations
+
+import time
+from collections import defaultdict
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from nfslam.field import NeuralField
+from nfslam.geometry import transform_points, voxel_downsample, voxel_keys
+from nfslam.mapping.replay import ReplayBuffer
+from nfslam.mapping.sampler import (
+    KIND_NAMES,
+    REPLAY,
+    NearestPoints,
+    sample_rays,
+    signed_targets,
+)
+from nfslam.runconfig import MappingOptions
+
+
+@dataclass
+class MapStats:
+    """What one `update` did: sizes, final loss and milliseconds per stage."""
+
+    points: int = 0  # down-sampled scan points
+    samples: int = 0  # training samples inside the map
+    samples_by_kind: dict[str, int] = field(default_factory=dict)
+    replayed: int = 0  # replay points added this frame
+    new_corners: list[int] = field(default_factory=list)
+    loss: float = float("nan")  # map loss of the last iteration
+    stage_ms: dict[str, float] = field(default_factory=dict)
+
+    @property
+    def total_ms(self) -> float:
+        return float(sum(self.stage_ms.values()))
+
+
+class _StageClock:
+    """Milliseconds per named stage; synchronises CUDA when asked so that the numbers are honest."""
+
+    def __init__(self, device: torch.device, sync: bool) -> None:
+        self.sync = sync and device.type == "cuda"
+        self.ms: dict[str, float] = defaultdict(float)
+        self._t = time.perf_counter()
+
+    def lap(self, stage: str) -> None:
+        if self.sync:
+            torch.cuda.synchronize()
+        now = time.perf_counter()
+        self.ms[stage] += (now - self._t) * 1000.0
+        self._t = now
+
+
+@dataclass
+class _LevelData:
+    """One level's view of the frame's samples, precomputed once per frame."""
+
+    rows: torch.Tensor  # (U,) global feature rows the frame touches
+    local: torch.Tensor  # (S, 8) index into `rows` per sample corner
+    weights: torch.Tensor  # (S, 8) trilinear weights (0 where unallocated)
+    found: torch.Tensor  # (S,) float mask: allocated at this level
+
+
+class Mapper:
+    """Trains a `NeuralField` scan by scan with known poses."""
+
+    def __init__(self, field: NeuralField, options: MappingOptions, profile: bool = False) -> None:
+        self.field = field
+        self.options = options
+        self.device = field.device
+        self.profile = profile
+        n = field.num_levels
+        if len(options.reg_weights) not in (1, n):
+            raise ValueError(f"mapping.reg_weights needs 1 or {n} values (one per level, coarse → fine)")
+        self.reg_weights = list(options.reg_weights) * (n if len(options.reg_weights) == 1 else 1)
+        self.importance = [torch.zeros((0, field.feature_dim), device=self.device) for _ in range(n)]
+        self.anchor = [torch.zeros((0, field.feature_dim), device=self.device) for _ in range(n)]
+        replay = options.replay
+        self.replay = ReplayBuffer(replay.capacity, replay.radius, replay.voxel_size or field.resolution, self.device)
+        self.frames = 0
+        self._gen = torch.Generator(device=self.device)
+        self._gen.manual_seed(options.seed)
+        self._cpu_gen = torch.Generator()
+        self._cpu_gen.manual_seed(options.seed + 1)
+
+    # -- the per-frame step --------------------------------------------------------------------------------
+    def update(self, scan: np.ndarray | torch.Tensor, pose: np.ndarray | torch.Tensor) -> MapStats:
+        """Train the field on `scan` (N, 3, LiDAR frame, already range-cropped) taken at `pose` (4×4
+        T_world_lidar). Returns sizes, the final loss and ms per stage."""
+        opt = self.options
+        clock = _StageClock(self.device, self.profile)
+        stats = MapStats()
+        scan_t = torch.as_tensor(np.asarray(scan, dtype=np.float32), device=self.device)
+        pose_t = torch.as_tensor(np.asarray(pose, dtype=np.float64), device=self.device)
+        origin = pose_t[:3, 3].float()
+
+        hits = transform_points(pose_t, voxel_downsample(scan_t, opt.voxel_size).double()).float()
+        cloud = transform_points(pose_t, voxel_downsample(scan_t, opt.target_voxel_size).double()).float()
+        stats.points = int(hits.shape[0])
+        clock.lap("downsample")
+        if hits.shape[0] == 0:
+            stats.stage_ms = dict(clock.ms)
+            return stats
+
+        rays = sample_rays(
+            hits,
+            origin,
+            opt.surface_samples,
+            opt.surface_std,
+            opt.free_samples,
+            opt.free_range,
+            opt.behind_samples,
+            opt.behind_range,
+            self._gen,
+        )
+        clock.lap("sampling")
+        stats.new_corners = self.field.allocate(hits, opt.dilation)
+        self._grow_state()
+        clock.lap("allocate")
+
+        # Replay points in voxels this scan does not observe, with targets along their field normals.
+        replay_pts = hits[:0]
+        replay_target = hits.new_zeros(0)
+        if opt.replay.enabled and len(self.replay):
+            fine = self.field.voxel_sizes[-1]
+            observed = torch.unique(voxel_keys(hits, fine)[0])
+            pts, normals = self.replay.select(origin, observed, fine, opt.replay.points_per_frame, self._cpu_gen)
+            if len(pts):
+                k = opt.replay.samples_per_point
+                delta = torch.randn((len(pts), k), generator=self._gen, device=self.device) * opt.surface_std
+                replay_pts = (pts[:, None, :] + delta[..., None] * normals[:, None, :]).reshape(-1, 3)
+                replay_target = delta.reshape(-1).clamp(-opt.truncation, opt.truncation)
+                stats.replayed = int(len(pts))
+        clock.lap("replay")
+
+        # Keep samples inside the coarsest level's allocated voxels; the rest cannot be trained.
+        inside = self.field.contains(rays.points, level=0)
+        ray_pts, ray_sign, kinds = rays.points[inside], rays.sign[inside], rays.kind[inside]
+        samples = torch.cat((ray_pts, replay_pts))
+        kinds = torch.cat((kinds, torch.full((len(replay_pts),), REPLAY, dtype=torch.uint8, device=self.device)))
+        levels = self._lookup(samples)
+        clock.lap("lookup")
+
+        plane = opt.target == "plane"
+        nearest = NearestPoints(
+            cloud.cpu().numpy(), normals_k=opt.normal_neighbors if plane else 0, disc_radius=opt.disc_radius
+        )
+        target = torch.cat((signed_targets(ray_pts, ray_sign, nearest, opt.truncation), replay_target))
+        clock.lap("nn")
+
+        stats.samples = int(len(samples))
+        counts = torch.bincount(kinds.long(), minlength=len(KIND_NAMES)).tolist()
+        stats.samples_by_kind = {name: int(c) for name, c in zip(KIND_NAMES, counts, strict=True)}
+        stats.loss = self._optimise(levels, target, clock)
+        self.frames += 1
+
+        if opt.replay.enabled:
+            self._reconstruct_for_replay(hits, origin)
+            clock.lap("replay")
+        stats.stage_ms = dict(clock.ms)
+        return stats
+
+    # -- pieces --------------------------------------------------------------------------------------------
+    def _grow_state(self) -> None:
+        """Extend importance (zeros) and anchors (the rows' initial values) to newly allocated rows."""
+        for k, grid in enumerate(self.field.grids):
+            have, need = self.anchor[k].shape[0], grid.num_corners
+            if need > have:
+                fresh = self.field.features[k].detach()[have:need]
+                self.anchor[k] = torch.cat((self.anchor[k], fresh))
+                self.importance[k] = torch.cat((self.importance[k], torch.zeros_like(fresh)))
+
+    def _lookup(self, samples: torch.Tensor) -> list[_LevelData]:
+        """Per level: the frame's touched rows and each sample's corners as indices into them."""
+        out = []
+        for k in range(self.field.num_levels):
+            rows, weights, found = self.field.lookup(samples, k)
+            # Compact the touched rows without sorting: mark them in a table as long as the level's row
+            # count, number the marks by a prefix sum. O(rows + S·8), several times faster than unique.
+            mark = torch.zeros(self.field.grids[k].num_corners + 1, dtype=torch.int32, device=self.device)
+            mark[rows[found].reshape(-1)] = 1
+            unique = torch.nonzero(mark).squeeze(1)
+            remap = torch.cumsum(mark, 0, dtype=torch.int32) - 1
+            local = torch.where(found[:, None], remap[rows], torch.zeros((), dtype=torch.int32, device=self.device))
+            out.append(_LevelData(rows=unique, local=local.long(), weights=weights, found=found.float()))
+        return out
+
+    def _active_levels(self, iteration: int) -> int:
+        """Coarse to fine: level k joins at iteration k · iters / K (equal intervals, paper Sec. 3.B)."""
+        n, iters = self.field.num_levels, self.options.iters
+        return min(n, 1 + (iteration * n) // max(iters, 1))
+
+    def _map_loss(self, pred: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+        if self.options.loss == "bce":
+            scale = self.options.bce_scale
+            return F.binary_cross_entropy_with_logits(pred / scale, torch.sigmoid(target / scale))
+        return F.mse_loss(pred, target)
+
+    def _optimise(self, levels: list[_LevelData], target: torch.Tensor, clock: _StageClock) -> float:
+        opt, field_ = self.options, self.field
+        n_levels = field_.num_levels
+        train_decoders = not (opt.freeze_decoders_after and self.frames >= opt.freeze_decoders_after)
+        local = [field_.features[k].detach()[lv.rows].clone().requires_grad_(True) for k, lv in enumerate(levels)]
+        anchor = [self.anchor[k][lv.rows] for k, lv in enumerate(levels)]
+        omega = [self.importance[k][lv.rows] for k, lv in enumerate(levels)]
+        grad_sum = [torch.zeros_like(t) for t in local]
+        active_iters = [0] * n_levels
+        for p in field_.decoders.parameters():
+            p.requires_grad_(train_decoders)
+        groups = [{"params": local, "lr": opt.lr_features}]
+        if train_decoders:
+            groups.append({"params": list(field_.decoders.parameters()), "lr": opt.lr_decoders})
+        adam = torch.optim.Adam(groups)
+
+        n = target.shape[0]
+        batch = n if opt.batch_size <= 0 else min(opt.batch_size, n)
+        perm = torch.randperm(n, generator=self._cpu_gen).to(self.device)
+        cursor = 0
+        loss_value = float("nan")
+        clock.lap("setup")
+        for it in range(opt.iters):
+            if cursor + batch > n:
+                perm = torch.randperm(n, generator=self._cpu_gen).to(self.device)
+                cursor = 0
+            idx = perm[cursor : cursor + batch]
+            cursor += batch
+            active = self._active_levels(it)
+            pred = target.new_zeros(batch)
+            for k in range(active):
+                lv = levels[k]
+                corner_features = local[k].index_select(0, lv.local[idx].reshape(-1)).view(batch, 8, -1)
+                out = field_.decode(k, corner_features, lv.weights[idx])[:, 0]
+                pred = pred + out * lv.found[idx]
+            loss = self._map_loss(pred, target[idx])
+            loss.backward()
+            clock.lap("forward_backward")
+            for k in range(active):
+                g = local[k].grad
+                if g is None:
+                    continue
+                # Importance: magnitude of the gradient of the summed (not averaged) loss, so it does not
+                # depend on the batch size; the regulariser's gradient is added analytically.
+                grad_sum[k] += g.abs() * batch
+                active_iters[k] += 1
+                if self.reg_weights[k] > 0:
+                    g.add_(omega[k] * (local[k].detach() - anchor[k]), alpha=2.0 * self.reg_weights[k])
+            adam.step()
+            adam.zero_grad(set_to_none=True)
+            loss_value = float(loss.detach())
+            clock.lap("optimizer")
+        with torch.no_grad():
+            for k, lv in enumerate(levels):
+                field_.features[k][lv.rows] = local[k].detach()
+                self.anchor[k][lv.rows] = local[k].detach()
+                if active_iters[k]:
+                    self.importance[k][lv.rows] += grad_sum[k] / active_iters[k]
+        for p in field_.decoders.parameters():
+            p.requires_grad_(True)
+        clock.lap("writeback")
+        return loss_value
+
+    def _reconstruct_for_replay(self, hits: torch.Tensor, origin: torch.Tensor) -> None:
+        """Project this scan's points onto the field's zero level set (x - sdf·n, n = ∇sdf/|∇sdf|) and
+        keep the well-formed ones (inside the finest level, near the surface, |∇sdf| close to 1)."""
+        near = torch.linalg.vector_norm(hits - origin, dim=1) <= self.replay.radius
+        pts = hits[near]
+        cap = 2 * self.options.replay.points_per_frame
+        if len(pts) > cap:
+            pick = torch.randperm(len(pts), generator=self._cpu_gen)[:cap].to(self.device)
+            pts = pts[pick]
+        if len(pts) == 0:
+            return
+        pts = pts.clone().requires_grad_(True)
+        for p in self.field.parameters():
+            p.requires_grad_(False)
+        try:
+            with torch.enable_grad():
+                sdf, valid = self.field.sdf(pts)
+                (grad,) = torch.autograd.grad(sdf.sum(), pts)
+        finally:
+            for p in self.field.parameters():
+                p.requires_grad_(True)
+        sdf, grad = sdf.detach(), grad.detach()
+        norm = torch.linalg.vector_norm(grad, dim=1)
+        ok = valid & (sdf.abs() < self.options.surface_std) & (norm > 0.5) & (norm < 1.5)
+        normals = grad[ok] / norm[ok, None]
+        projected = pts.detach()[ok] - sdf[ok, None] * normals
+        self.replay.add(projected, normals, origin)
+
+    # -- bookkeeping ---------------------------------------------------------------------------------------
+    def memory_bytes(self) -> int:
+        """Bytes of the mapper's own state (importance, anchors, replay buffer), besides the field's."""
+        total = sum(t.numel() * t.element_size() for t in self.importance + self.anchor)
+        return int(total + self.replay.memory_bytes())

@@ -1,0 +1,166 @@
+"""Marching cubes over the field's allocated voxels only, chunk by chunk, into an Open3D triangle mesh.
+
+Space is cut into cubic blocks of `block` mesh cells; only blocks that overlap allocated finest-level
+voxels are visited, each is sampled on the global lattice `resolution · Z³` (so neighbouring blocks
+share their boundary samples and their boundary vertices coincide exactly), and a cell is kept only when
+all 8 of its samples lie in allocated voxels: no surface is invented in unmapped space. Memory is bounded
+by `batch_points` field queries at a time whatever the map's size.
+
+Samples must lie in allocated voxels, and a cell is meshed only when its centre lies in a voxel that held
+a measurement (the allocation's dilation band gives the field values on both sides of the surface, but
+the surface itself is only trusted where it was observed, as SHINE-Mapping's octree mask).
+
+`levels=1` meshes the coarsest level's prediction alone over the same region (the paper's Fig. 4a);
+`color_by_level` colours the full mesh by how far the coarse level alone is from it (what the finer
+levels add).
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import open3d as o3d
+import torch
+from skimage import measure
+
+from nfslam.field import NeuralField
+from nfslam.geometry.voxel import decode_keys, encode_keys
+
+
+def _blocks(field: NeuralField, block_m: float, level: int, allocated: bool) -> torch.Tensor:
+    """(B, 3) integer coordinates of the blocks (edge `block_m`) that overlap observed (or allocated)
+    voxels of `level`."""
+    grid = field.grids[level]
+    size = grid.voxel_size
+    use_observed = grid.observed.numel() and not allocated
+    coords = decode_keys(grid.observed) if use_observed else grid.voxel_coords()  # (V, 3)
+    keys = []
+    for start in range(0, coords.shape[0], 1 << 20):
+        c = coords[start : start + (1 << 20)]
+        corners = (c[:, None, :] + grid.offsets[None]).double() * size  # (n, 8, 3) voxel corner positions
+        keys.append(torch.unique(encode_keys(torch.floor(corners / block_m).long())))
+    if not keys:
+        return torch.zeros((0, 3), dtype=torch.long)
+    return decode_keys(torch.unique(torch.cat(keys)))
+
+
+def extract_mesh(
+    field: NeuralField,
+    resolution: float | None = None,
+    levels: int | None = None,
+    block: int = 32,
+    batch_points: int = 1 << 20,
+    color_by_level: bool = False,
+    mask_level: int = -1,
+    mask: str = "observed",
+) -> o3d.geometry.TriangleMesh:
+    """The zero level set of `field` (with the `levels` coarsest levels; None: all) as a triangle mesh,
+    sampled every `resolution` metres (default: the finest level's edge).
+
+    Cells are meshed where level `mask_level` (default: the finest) observed a measurement
+    (`mask="observed"`), or anywhere it is allocated (`mask="allocated"`: the observed voxels and their
+    dilation band). The finest level gives the most faithful surface; a coarser level or the allocated
+    band fills gaps between sparse far scan lines, where the surface is interpolated rather than measured.
+    """
+    if mask not in ("observed", "allocated"):
+        raise ValueError(f"mask must be 'observed' or 'allocated', not {mask!r}")
+    res = float(resolution or field.resolution)
+    if res <= 0:
+        raise ValueError("mesh resolution must be > 0")
+    if not -field.num_levels <= mask_level < field.num_levels:
+        raise ValueError(f"mask_level must be a level index in 0..{field.num_levels - 1} (or negative)")
+    level = mask_level % field.num_levels
+    block = max(int(block), math.ceil(field.voxel_sizes[level] / res))
+    blocks = _blocks(field, block * res, level, mask == "allocated").to(field.device)
+    n = block + 1
+    ijk = torch.stack(torch.meshgrid(*(torch.arange(n, device=field.device),) * 3, indexing="ij"), dim=-1).reshape(
+        -1, 3
+    )
+    cell_ijk = ijk.view(n, n, n, 3)[:-1, :-1, :-1].reshape(-1, 3)
+    per_group = max(1, batch_points // (n**3))
+    vertices: list[np.ndarray] = []
+    faces: list[np.ndarray] = []
+    count = 0
+    for start in range(0, blocks.shape[0], per_group):
+        group = blocks[start : start + per_group]
+        lattice = group[:, None, :] * block + ijk[None]  # (G, n³, 3) integer lattice coordinates
+        points = (lattice.reshape(-1, 3).double() * res).float()
+        valid = field.contains(points, 0)
+        sdf = torch.ones(points.shape[0], device=field.device)
+        if valid.any():
+            sdf[valid] = field.sdf_batched(points[valid], levels)
+        centres = ((group[:, None, :] * block + cell_ijk[None]).reshape(-1, 3).double() + 0.5) * res
+        grid = field.grids[level]
+        observed = grid.observed_contains(centres.float()) if mask == "observed" else grid.contains(centres.float())
+        sdf_np = sdf.view(-1, n, n, n).cpu().numpy().astype(np.float64)
+        valid_np = valid.view(-1, n, n, n).cpu().numpy()
+        observed_np = observed.view(-1, block, block, block).cpu().numpy()
+        origins = (group * block).cpu().numpy()
+        for b in range(group.shape[0]):
+            verts, tris = _march(sdf_np[b], valid_np[b], observed_np[b])
+            if len(tris):
+                vertices.append(verts + origins[b])
+                faces.append(tris + count)
+                count += len(verts)
+    return _assemble(field, vertices, faces, res, color_by_level)
+
+
+def _march(volume: np.ndarray, valid: np.ndarray, observed: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Marching cubes on one block; triangles are kept in observed cells whose 8 samples are allocated."""
+    cell_ok = observed & valid[:-1, :-1, :-1]
+    for dx in (0, 1):
+        for dy in (0, 1):
+            for dz in (0, 1):
+                cell_ok &= valid[dx : dx + cell_ok.shape[0], dy : dy + cell_ok.shape[1], dz : dz + cell_ok.shape[2]]
+    if not cell_ok.any():
+        return np.zeros((0, 3)), np.zeros((0, 3), np.int64)
+    inside = volume[valid]
+    if inside.min() > 0 or inside.max() < 0:
+        return np.zeros((0, 3)), np.zeros((0, 3), np.int64)
+    try:
+        verts, tris, _, _ = measure.marching_cubes(volume, level=0.0, gradient_direction="descent")
+    except (RuntimeError, ValueError):  # no crossing at the iso value
+        return np.zeros((0, 3)), np.zeros((0, 3), np.int64)
+    # The cell a triangle lies in: the floor of its centroid (every triangle lies within one cell).
+    cell = np.floor(verts[tris].mean(axis=1)).astype(np.int64)
+    cell = np.clip(cell, 0, np.array(cell_ok.shape) - 1)
+    keep = cell_ok[cell[:, 0], cell[:, 1], cell[:, 2]]
+    return verts, tris[keep]
+
+
+def _assemble(
+    field: NeuralField, vertices: list[np.ndarray], faces: list[np.ndarray], res: float, color_by_level: bool
+) -> o3d.geometry.TriangleMesh:
+    mesh = o3d.geometry.TriangleMesh()
+    if not faces:
+        return mesh
+    verts = np.concatenate(vertices) * res  # lattice units → metres (integers first: exact on seams)
+    mesh.vertices = o3d.utility.Vector3dVector(verts)
+    mesh.triangles = o3d.utility.Vector3iVector(np.concatenate(faces).astype(np.int32))
+    mesh.remove_duplicated_vertices()
+    mesh.remove_unreferenced_vertices()
+    mesh.remove_degenerate_triangles()
+    mesh.compute_vertex_normals()
+    if color_by_level and field.num_levels > 1:
+        pts = torch.from_numpy(np.asarray(mesh.vertices)).float().to(field.device)
+        coarse = field.sdf_batched(pts, levels=1)
+        full = field.sdf_batched(pts)
+        detail = (coarse - full).abs().cpu().numpy()
+        mesh.vertex_colors = o3d.utility.Vector3dVector(_colormap(detail / max(field.resolution, 1e-9)))
+    return mesh
+
+
+def _colormap(x: np.ndarray) -> np.ndarray:
+    """0 → blue (the coarse level alone is right), 1 (one finest voxel) and above → red."""
+    t = np.clip(x, 0.0, 1.0)[:, None]
+    blue, white, red = np.array([0.2, 0.3, 0.9]), np.array([0.95, 0.95, 0.95]), np.array([0.85, 0.1, 0.1])
+    low = blue + (white - blue) * np.clip(2 * t, 0, 1)
+    return np.where(t < 0.5, low, white + (red - white) * np.clip(2 * t - 1, 0, 1))
+
+
+def write_mesh(mesh: o3d.geometry.TriangleMesh, path: Path) -> None:
+    """Write a PLY (or any suffix Open3D knows); raises OSError when Open3D cannot."""
+    if not o3d.io.write_triangle_mesh(str(path), mesh):
+        raise OSError(f"Open3D could not write {path}")

@@ -1,0 +1,180 @@
+"""The frame loop, and the only place that knows the order of the steps:
+
+    load → preprocess → track → map → record
+
+Tracking is a step of its own (`Pipeline.track`): with known poses (ground truth or a pose file) it
+returns the given pose; the pose optimiser goes in the same place later. Mapping trains the field with
+that pose. Recording (the run directory) is the caller's, through the `on_frame` callback, so this module
+knows nothing about result formats.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from nfslam.datasets import Sequence
+from nfslam.errors import InputError
+from nfslam.field import NeuralField
+from nfslam.mapping import Mapper, MapStats
+from nfslam.runconfig import RunConfig
+
+
+@dataclass
+class FrameResult:
+    """One processed frame, as the recorder sees it."""
+
+    index: int
+    pose: np.ndarray  # 4×4 T_world_lidar
+    track_ms: float
+    map_ms: float
+    points: int  # points after preprocessing
+    flags: str  # e.g. "given_pose"
+    stats: MapStats
+
+
+def resolve_device(name: str) -> torch.device:
+    """A torch device from the config's `device` string; InputError when it cannot be used here."""
+    try:
+        device = torch.device(name)
+    except (RuntimeError, ValueError):
+        raise InputError(None, f"device '{name}' is not a torch device (use cpu or cuda)") from None
+    if device.type == "cuda" and not torch.cuda.is_available():
+        raise InputError(None, f"device '{name}' requested but this torch build sees no CUDA device")
+    if device.type not in ("cpu", "cuda"):
+        raise InputError(None, f"device '{name}' is not supported (use cpu or cuda)")
+    return device
+
+
+def given_poses(sequence: Sequence, source: str | Path) -> np.ndarray:
+    """Poses to map with: `gt` (the dataset's ground truth) or a KITTI/TUM pose file.
+
+    A file is read in the frame of the dataset's ground-truth file (what `poses_kitti.txt` of a run
+    directory holds) and converted to nfslam's LiDAR world; it must hold one pose per scan.
+    """
+    from nfslam.datasets.posefile import read_poses
+
+    if str(source) == "gt":
+        if sequence.gt_poses is None:
+            raise InputError(sequence.root, f"--poses gt: sequence {sequence.name} has no ground-truth poses")
+        return np.asarray(sequence.gt_poses, dtype=np.float64)
+    path = Path(source)
+    poses, _ = read_poses(path)
+    if len(poses) != len(sequence):
+        raise InputError(path, f"has {len(poses)} poses but the sequence has {len(sequence)} scans")
+    return sequence.from_gt_file_frame(poses)
+
+
+class Pipeline:
+    """SLAM (tracking in the field, then mapping) or, with given poses, mapping alone."""
+
+    def __init__(
+        self,
+        config: RunConfig,
+        sequence: Sequence,
+        poses: np.ndarray | None = None,
+        profile: bool = False,
+    ) -> None:
+        from nfslam.tracking import FieldOdometry
+
+        self.config = config
+        self.sequence = sequence
+        self.device = resolve_device(config.device)
+        if poses is not None and len(poses) != len(sequence):
+            raise ValueError(f"{len(poses)} poses for {len(sequence)} scans")
+        self.poses = None if poses is None else np.asarray(poses, dtype=np.float64)
+        self.field = NeuralField.from_options(config.field, self.device)
+        self.mapper = Mapper(self.field, config.mapping, profile=profile)
+        self.odometry = None if poses is not None else FieldOdometry(self.field, config.tracking)
+
+    def checkpoint_state(self, next_frame: int) -> dict:
+        """What a resumed run needs: the field, the mapper (its generators included) and the odometry."""
+        return {"next_frame": next_frame, "field": self.field, "mapper": self.mapper, "odometry": self.odometry}
+
+    def restore(self, state: dict) -> int:
+        """Continue from `checkpoint_state`; returns the next frame to process."""
+        self.field, self.mapper, self.odometry = state["field"], state["mapper"], state["odometry"]
+        return int(state["next_frame"])
+
+    # -- the steps -----------------------------------------------------------------------------------------
+    def preprocess(self, points: np.ndarray, path: Path | None = None) -> np.ndarray:
+        """Range crop (config `preprocess`): what every method does to a scan before using it."""
+        pre = self.config.preprocess
+        r = np.linalg.norm(points, axis=1)
+        kept = points[(r >= pre.min_range) & (r <= pre.max_range)]
+        if len(kept) == 0:
+            raise InputError(
+                path, f"scan has no points between {pre.min_range} m and {pre.max_range} m (empty after cropping)"
+            )
+        return np.ascontiguousarray(kept, dtype=np.float32)
+
+    def track(self, index: int, points: np.ndarray) -> tuple[np.ndarray, str]:
+        """The pose of frame `index` and a flag: the given pose ("given_pose"), or the field tracker's
+        estimate ("" when it converged, else why it fell back to the constant-velocity prediction)."""
+        if self.odometry is None:
+            return self.poses[index], "given_pose"
+        if not self.odometry.poses and self.sequence.gt_poses is not None:
+            # A run on a frame range starts where the ground truth says, so it lives in the dataset's world.
+            self.odometry.origin = np.asarray(self.sequence.gt_poses[index], dtype=np.float64)
+        pose, result = self.odometry.estimate(points, index)
+        self.odometry.accept(pose)
+        return pose, "" if result is None else result.flags
+
+    def map(self, points: np.ndarray, pose: np.ndarray) -> MapStats:
+        """Train the field on the scan at its pose."""
+        return self.mapper.update(points, pose)
+
+    def step(self, index: int) -> FrameResult:
+        frame = self.sequence[index]
+        points = self.preprocess(frame.points, frame.path)
+        t0 = time.perf_counter()
+        pose, flags = self.track(index, points)
+        t1 = time.perf_counter()
+        stats = self.map(points, pose)
+        if self.device.type == "cuda":
+            torch.cuda.synchronize()
+        t2 = time.perf_counter()
+        return FrameResult(
+            index=index,
+            pose=pose,
+            track_ms=(t1 - t0) * 1000.0,
+            map_ms=(t2 - t1) * 1000.0,
+            points=len(points),
+            flags=flags,
+            stats=stats,
+        )
+
+    def run(self, frames: Iterable[int], on_frame: Callable[[FrameResult], None] | None = None) -> int:
+        """Process `frames` in order, handing each result to `on_frame`; returns the count done."""
+        done = 0
+        for index in frames:
+            result = self.step(index)
+            if on_frame is not None:
+                on_frame(result)
+            done += 1
+        return done
+
+    def mesh(
+        self,
+        resolution: float | None = None,
+        levels: int | None = None,
+        color_by_level: bool = False,
+        mask_level: int = -1,
+        mask: str = "observed",
+    ):
+        """Marching-cubes mesh of the field (see `nfslam.mesh.extract_mesh`)."""
+        from nfslam.mesh import extract_mesh
+
+        return extract_mesh(
+            self.field,
+            resolution=resolution,
+            levels=levels,
+            color_by_level=color_by_level,
+            mask_level=mask_level,
+            mask=mask,
+        )

@@ -1,0 +1,123 @@
+"""One run of the pipeline into a run directory: the frame loop with recording, checkpoints, resume,
+Ctrl-C, and the final mesh. Shared by `nfslam run` and `nfslam compare`.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from nfslam.checkpoint import CHECKPOINT, load_checkpoint, save_checkpoint
+from nfslam.datasets import Sequence
+from nfslam.pipeline import FrameResult, Pipeline
+from nfslam.results import RunWriter
+from nfslam.runconfig import RunConfig, config_dict
+
+
+@dataclass
+class RunOutcome:
+    run_dir: Path
+    pipeline: Pipeline
+    frames_done: int = 0
+    resumed_at: int | None = None
+    wall_s: float = 0.0
+    step_ms: list[float] = field(default_factory=list)
+    flagged: int = 0
+    mesh_path: Path | None = None
+    triangles: int = 0
+
+
+def run_pipeline(
+    config: RunConfig,
+    sequence: Sequence,
+    run_dir: Path,
+    frames: tuple[int, int],
+    method: str,
+    poses: np.ndarray | None = None,
+    tag: str | None = None,
+    overwrite: bool = False,
+    resume: bool = False,
+    checkpoint_every: int = 50,
+    mesh: bool = False,
+    mesh_resolution: float | None = None,
+    mesh_levels: int | None = None,
+    color_by_level: bool = False,
+    on_frame: Callable[[FrameResult], None] | None = None,
+) -> RunOutcome:
+    """Process `frames` of `sequence`, appending each frame to the run directory as it finishes.
+
+    Every `checkpoint_every` frames the pipeline's state is saved atomically; `resume=True` continues
+    from the last checkpoint (the run directory's later lines are dropped and redone), so the result
+    equals an uninterrupted run. Ctrl-C closes the directory as `interrupted` and re-raises.
+    """
+    start, stop = frames
+    run_dir = Path(run_dir)
+    pipeline = Pipeline(config, sequence, poses)
+    first = start
+    if resume:
+        first = pipeline.restore(load_checkpoint(run_dir / CHECKPOINT))
+        writer = RunWriter(
+            run_dir, sequence, method, config_dict(config), (start, stop), tag, resume_frames=first - start
+        )
+    else:
+        writer = RunWriter(run_dir, sequence, method, config_dict(config), (start, stop), tag, overwrite=overwrite)
+    outcome = RunOutcome(run_dir=run_dir, pipeline=pipeline, resumed_at=first if resume else None)
+    t0 = time.perf_counter()
+    try:
+        for index in range(first, stop):
+            result = pipeline.step(index)
+            writer.add_frame(result.index, result.pose, result.track_ms, result.map_ms, result.points, result.flags)
+            outcome.frames_done += 1
+            outcome.step_ms.append(result.track_ms + result.map_ms)
+            outcome.flagged += result.flags not in ("", "given_pose")
+            if on_frame is not None:
+                on_frame(result)
+            if checkpoint_every > 0 and (index + 1 - start) % checkpoint_every == 0 and index + 1 < stop:
+                save_checkpoint(run_dir / CHECKPOINT, pipeline.checkpoint_state(index + 1))
+        if mesh:
+            m = pipeline.mesh(mesh_resolution, mesh_levels, color_by_level)
+            outcome.triangles = len(m.triangles)
+            outcome.mesh_path = writer.write_mesh(m)
+    except KeyboardInterrupt:
+        writer.close("interrupted")  # the last checkpoint stays for --resume
+        raise
+    except BaseException:
+        writer.close("failed")
+        raise
+    writer.close("complete")
+    (run_dir / CHECKPOINT).unlink(missing_ok=True)  # a finished run needs no resume point
+    outcome.wall_s = time.perf_counter() - t0
+    return outcome
+
+
+def run_slam(
+    sequence: Sequence,
+    run_dir: Path,
+    frames: tuple[int, int] | None = None,
+    on_frame: Callable[[int], None] | None = None,
+    overwrite: bool = False,
+    config: RunConfig | None = None,
+) -> Path:
+    """`nfslam compare`'s entry: SLAM with the default preset, no mesh."""
+    from nfslam.runconfig import load_run_config
+
+    cfg = config or load_run_config(default_preset(sequence))
+    span = frames or (0, len(sequence))
+    run_pipeline(
+        cfg, sequence, run_dir, span, "nfslam", overwrite=overwrite,
+        on_frame=None if on_frame is None else (lambda r: on_frame(r.index)),
+    )  # fmt: skip
+    return Path(run_dir)
+
+
+def default_preset(sequence: Sequence) -> str:
+    """The preset a dataset runs with unless told otherwise: street scale for KITTI, finer for the rest."""
+    if sequence.dataset == "kitti" and not sequence.options.get("simulated"):
+        return "kitti"
+    if sequence.dataset == "maicity":
+        return "maicity"
+    return "synthetic"

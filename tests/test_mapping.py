@@ -1,0 +1,203 @@
+"""Mapping with known poses: samples and targets, the coarse-to-fine schedule, forgetting, replay, meshing."""
+
+from __future__ import annotations
+
+import numpy as np
+import open3d as o3d
+import pytest
+import torch
+
+from nfslam.field import NeuralField
+from nfslam.mapping import Mapper, NearestPoints, ReplayBuffer, sample_rays, signed_targets
+from nfslam.mapping.sampler import BEHIND, FREE, SURFACE
+from nfslam.mesh import extract_mesh
+from nfslam.runconfig import MappingOptions, ReplayOptions
+
+# Two copies of a small street (ground, a box, a sphere) 200 m apart: "street A" and "street B".
+STREET_B = 200.0
+
+
+def _street(offset: float) -> list[o3d.geometry.TriangleMesh]:
+    ground = o3d.geometry.TriangleMesh.create_box(16, 16, 0.2).translate((-8 + offset, -8, -1.7))
+    box = o3d.geometry.TriangleMesh.create_box(1.5, 1.5, 2.0).translate((2 + offset, -3, -1.5))
+    sphere = o3d.geometry.TriangleMesh.create_sphere(1.0, 40).translate((3 + offset, 2, -0.5))
+    return [ground, box, sphere]
+
+
+@pytest.fixture(scope="module")
+def world() -> o3d.t.geometry.RaycastingScene:
+    scene = o3d.t.geometry.RaycastingScene()
+    for mesh in _street(0.0) + _street(STREET_B):
+        scene.add_triangles(o3d.t.geometry.TriangleMesh.from_legacy(mesh))
+    return scene
+
+
+def _scan(scene: o3d.t.geometry.RaycastingScene, x: float) -> tuple[np.ndarray, np.ndarray]:
+    """A 32-beam, 360-column spinning scan (7 m range) from (x, 0, 0): sensor-frame points and pose."""
+    el, az = np.meshgrid(np.deg2rad(np.linspace(-40, 5, 32)), np.linspace(0, 2 * np.pi, 360, endpoint=False))
+    dirs = np.stack([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)], -1).reshape(-1, 3)
+    pose = np.eye(4)
+    pose[:3, 3] = (x, 0.0, 0.0)
+    rays = np.concatenate([np.broadcast_to(pose[:3, 3], dirs.shape), dirs], 1).astype(np.float32)
+    t = scene.cast_rays(o3d.core.Tensor(rays))["t_hit"].numpy()
+    ok = np.isfinite(t) & (t < 7.0)
+    return (dirs[ok] * t[ok, None]).astype(np.float32), pose
+
+
+def _options(**kw) -> MappingOptions:
+    base = dict(
+        iters=30,
+        batch_size=4096,
+        voxel_size=0.1,
+        target_voxel_size=0.02,
+        surface_std=0.05,
+        free_range=(0.1, 0.8),
+        behind_range=(0.05, 0.2),
+        truncation=0.3,
+        replay=ReplayOptions(enabled=False),
+    )
+    base.update(kw)
+    return MappingOptions(**base)
+
+
+def test_samples_lie_on_their_rays_with_the_right_sign() -> None:
+    hits = torch.tensor([[10.0, 0.0, 0.0], [0.0, 5.0, 0.0]])
+    origin = torch.zeros(3)
+    s = sample_rays(hits, origin, 4, 0.1, 3, (0.5, 2.0), 2, (0.1, 0.3), torch.Generator().manual_seed(0))
+    assert len(s) == 2 * (4 + 3 + 2)
+    rng = torch.linalg.vector_norm(s.points, dim=1)
+    per_point = s.points.view(2, 9, 3)
+    assert torch.allclose(per_point[0, :, 1:], torch.zeros(9, 2))  # still on the x axis
+    dist = rng.view(2, 9) - torch.tensor([10.0, 5.0])[:, None]  # offset along the ray from the hit
+    kind = s.kind.view(2, 9)
+    assert ((dist[kind == FREE] <= -0.5 + 1e-5) & (dist[kind == FREE] >= -2.0 - 1e-5)).all()
+    assert ((dist[kind == BEHIND] >= 0.1 - 1e-5) & (dist[kind == BEHIND] <= 0.3 + 1e-5)).all()
+    assert torch.equal(s.sign.view(2, 9), torch.where(dist > 0, -1.0, 1.0))
+    assert (kind == SURFACE).sum() == 8
+
+
+def test_targets_are_truncated_signed_distances_to_the_measured_points() -> None:
+    g = np.stack(np.meshgrid(np.arange(-2, 2, 0.02), np.arange(-2, 2, 0.02)), -1).reshape(-1, 2)
+    cloud = np.concatenate([g, np.zeros((len(g), 1))], 1).astype(np.float32)  # dense plane z = 0
+    nearest = NearestPoints(cloud)
+    q = torch.tensor([[0.011, 0.0, 0.05], [0.0, 0.0, -0.1], [0.0, 0.0, 2.0]])
+    sign = torch.tensor([1.0, -1.0, 1.0])
+    target = signed_targets(q, sign, nearest, truncation=0.3)
+    assert torch.allclose(target, torch.tensor([0.05, -0.1, 0.3]), atol=2e-3)
+    # The tangent-plane variant measures height above a sparse cloud, not the gap to its next point.
+    sparse = cloud[(np.round(cloud[:, 0] / 0.02) % 25 == 0)]  # lines 0.5 m apart
+    q2 = torch.tensor([[0.25, 0.0, 0.05]])
+    point = signed_targets(q2, torch.ones(1), NearestPoints(sparse), 0.3)
+    plane = signed_targets(q2, torch.ones(1), NearestPoints(sparse, normals_k=12, disc_radius=0.5), 0.3)
+    assert point.item() > 0.2 and abs(plane.item() - 0.05) < 0.01
+
+
+def test_only_the_coarsest_level_learns_in_the_first_iterations(world) -> None:
+    field = NeuralField(0.1, 3)
+    mapper = Mapper(field, _options(iters=2))  # iteration 0 and 1 of 2: both before the second level joins
+    scan, pose = _scan(world, 0.0)
+    field.allocate(torch.from_numpy(scan), dilation=1)
+    before = [f.detach().clone() for f in field.features]
+    decoders = [[p.detach().clone() for p in d.parameters()] for d in field.decoders]
+    mapper.update(scan, pose)
+    n = field.num_corners()
+    assert not torch.equal(field.features[0].detach()[: n[0]], before[0][: n[0]])
+    for k in (1, 2):
+        assert torch.equal(field.features[k].detach()[: n[k]], before[k][: n[k]])
+        assert all(torch.equal(p, q) for p, q in zip(field.decoders[k].parameters(), decoders[k], strict=True))
+    assert mapper._active_levels(0) == 1 and mapper._active_levels(99) == 1
+    three = Mapper(field, _options(iters=50))
+    assert [three._active_levels(i) for i in (0, 16, 17, 33, 34, 49)] == [1, 1, 2, 2, 3, 3]
+
+
+def _surface_error(field: NeuralField, probe: torch.Tensor) -> float:
+    return float(field.sdf(probe)[0].detach().abs().mean())
+
+
+def test_mapping_street_b_leaves_street_a_nearly_unchanged(world) -> None:
+    field = NeuralField(0.1, 3)
+    # Decoders freeze once street A is mapped (SHINE-Mapping's incremental set-up); the features of A
+    # are then never touched again, and the importance weights guard them where B overlaps A's voxels.
+    mapper = Mapper(field, _options(freeze_decoders_after=3, reg_weights=[1.0, 0.3, 0.1]))
+    street_a = [_scan(world, x) for x in (-1.0, 0.0, 1.0)]
+    for scan, pose in street_a:
+        mapper.update(scan, pose)
+    probe = torch.from_numpy(np.concatenate([s + p[:3, 3] for s, p in street_a])[::10]).float()
+    error_a = _surface_error(field, probe)
+    assert error_a < 0.06
+    for x in (STREET_B - 1.0, STREET_B, STREET_B + 1.0):
+        mapper.update(*_scan(world, x))
+    assert abs(_surface_error(field, probe) - error_a) < 0.002
+    probe_b = probe + torch.tensor([STREET_B, 0.0, 0.0])
+    assert _surface_error(field, probe_b) < 0.08  # B was learnt with the frozen decoders
+
+
+def test_importance_regularisation_resists_rewriting_a_mapped_area(world) -> None:
+    """A scan of A shifted by 0.3 m (as a bad pose would give) moves the protected map far less."""
+    scan, pose = _scan(world, 0.0)
+    shifted = pose.copy()
+    shifted[2, 3] += 0.3
+    moved = []
+    for gamma in (0.0, 50.0):
+        field = NeuralField(0.1, 3)
+        mapper = Mapper(field, _options(reg_weights=[gamma, gamma, gamma]))
+        for _ in range(2):
+            mapper.update(scan, pose)
+        probe = torch.from_numpy(scan[::10] + pose[:3, 3]).float()
+        before = field.sdf(probe)[0].detach()
+        mapper.update(scan, shifted)
+        moved.append(float((field.sdf(probe)[0].detach() - before).abs().mean()))
+        assert mapper.importance[0].abs().sum() > 0
+    assert moved[1] < 0.5 * moved[0], moved
+
+
+def test_replay_buffer_is_bounded_by_capacity_and_radius() -> None:
+    buf = ReplayBuffer(capacity=1000, radius=20.0, voxel_size=0.1, device=torch.device("cpu"))
+    pts = torch.rand(5000, 3) * 60.0 - 30.0
+    normals = torch.nn.functional.normalize(torch.randn(5000, 3), dim=1)
+    buf.add(pts, normals, torch.zeros(3))
+    assert len(buf) == 1000
+    assert torch.linalg.vector_norm(buf.points, dim=1).max() <= 20.0
+    buf.add(pts[:10] * 0 + 0.01, normals[:10], torch.zeros(3))  # ten points in one voxel: one kept
+    assert len(buf) == 1000
+    observed = torch.unique(torch.tensor([0], dtype=torch.long))
+    far = buf.select(torch.tensor([100.0, 0.0, 0.0]), observed, 0.1, 500)
+    assert len(far[0]) == 0 and len(buf) == 0  # moved away: everything is out of the radius
+
+
+def test_replay_adds_reconstructed_points_near_the_sensor(world) -> None:
+    field = NeuralField(0.1, 3)
+    mapper = Mapper(field, _options(replay=ReplayOptions(enabled=True, radius=5.0, points_per_frame=2000)))
+    scan, pose = _scan(world, 0.0)
+    mapper.update(scan, pose)
+    assert 0 < len(mapper.replay) <= 2 * 2000
+    assert torch.linalg.vector_norm(mapper.replay.points - torch.from_numpy(pose[:3, 3]).float(), dim=1).max() <= 5.0
+    stats = mapper.update(*_scan(world, 1.0))
+    assert stats.samples_by_kind["replay"] > 0
+
+
+def test_mesh_of_a_fitted_street(world) -> None:
+    field = NeuralField(0.1, 3)
+    mapper = Mapper(field, _options(iters=40))
+    scans = [_scan(world, x) for x in (-1.0, 0.0, 1.0)]
+    for scan, pose in scans:
+        mapper.update(scan, pose)
+    mesh = extract_mesh(field, block=16)
+    assert len(mesh.triangles) > 1000
+    truth = o3d.geometry.TriangleMesh()
+    for m in _street(0.0):
+        truth += m
+    scene = o3d.t.geometry.RaycastingScene()
+    scene.add_triangles(o3d.t.geometry.TriangleMesh.from_legacy(truth))
+    verts = np.asarray(mesh.vertices, dtype=np.float32)
+    dist = scene.compute_distance(o3d.core.Tensor(verts)).numpy()
+    assert np.median(dist) < 0.03 and np.mean(dist < 0.1) > 0.97
+    # Chunking does not change the surface: other block sizes give the same vertices.
+    other = extract_mesh(field, block=7)
+    assert abs(len(other.vertices) - len(mesh.vertices)) <= 0.01 * len(mesh.vertices)
+    assert mesh.is_edge_manifold()
+    # Coarse level alone, over the same region; the colouring by level contribution.
+    coarse = extract_mesh(field, block=16, levels=1)
+    assert len(coarse.triangles) > 0
+    coloured = extract_mesh(field, block=16, color_by_level=True)
+    assert coloured.has_vertex_colors() and len(coloured.vertex_colors) == len(coloured.vertices)

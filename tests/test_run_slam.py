@@ -1,0 +1,62 @@
+"""The SLAM loop: resume after a kill equals an uninterrupted run; the CLI runs end to end."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from nfslam.datasets import open_sequence
+from nfslam.results import Run
+from nfslam.runconfig import load_run_config
+from nfslam.runner import run_pipeline
+from tests.conftest import run_cli
+
+# A deliberately small configuration: this file checks the loop's mechanics, not its accuracy.
+SMALL = {
+    "field": {"resolution": 0.4},
+    "mapping": {"iters": 4, "batch_size": 4096, "voxel_size": 0.4, "replay": {"enabled": True}},
+    "tracking": {"schedule": [1, 1, 3], "voxel_size": 1.0, "max_points": 2000},
+}
+
+
+def test_resume_after_interrupt_gives_the_same_poses(sim_tiny: Path, tmp_path: Path) -> None:
+    seq = open_sequence("kitti", sim_tiny, "00")
+    cfg = load_run_config("synthetic", SMALL)
+    whole = run_pipeline(cfg, seq, tmp_path / "whole", (0, 6), "nfslam", checkpoint_every=3)
+    assert whole.frames_done == 6
+
+    def kill_at_frame_4(result) -> None:
+        if result.index == 4:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        run_pipeline(cfg, seq, tmp_path / "killed", (0, 6), "nfslam", checkpoint_every=3, on_frame=kill_at_frame_4)
+    killed = Run.load(tmp_path / "killed")
+    assert killed.info["status"] == "interrupted" and len(killed.poses) == 5
+    assert (tmp_path / "killed" / "checkpoint.pt").is_file()
+
+    resumed = run_pipeline(cfg, seq, tmp_path / "killed", (0, 6), "nfslam", checkpoint_every=3, resume=True)
+    assert resumed.resumed_at == 3 and resumed.frames_done == 3
+    a, b = Run.load(tmp_path / "whole"), Run.load(tmp_path / "killed")
+    assert b.info["status"] == "complete" and not (tmp_path / "killed" / "checkpoint.pt").exists()
+    np.testing.assert_allclose(b.poses, a.poses, atol=1e-6)
+    assert list(b.timings["frame"]) == list(range(6))
+
+
+def test_run_cli_slam_and_bad_resume(sim_tiny: Path, tmp_path: Path) -> None:
+    config = tmp_path / "small.yaml"
+    config.write_text(
+        "base: synthetic\nfield: {resolution: 0.4}\nmapping: {iters: 3, voxel_size: 0.4}\n"
+        "tracking: {schedule: [1, 1, 2], voxel_size: 1.0, max_points: 1500}\n"
+    )
+    out = tmp_path / "results"
+    result = run_cli("run", "--root", sim_tiny, "--frames", "0:4", "-c", config, "-o", out)
+    assert result.returncode == 0, result.stderr
+    run = Run.load(out / "sim-tiny-00-nfslam")
+    assert run.method == "nfslam" and len(run.poses) == 4 and run.info["config"]["tracking"]["schedule"] == [1, 1, 2]
+    again = run_cli("run", "--root", sim_tiny, "--frames", "0:4", "-c", config, "-o", out)
+    assert again.returncode == 2 and "already holds a run" in again.stderr
+    resume = run_cli("run", "--root", sim_tiny, "--frames", "0:4", "-c", config, "-o", out, "--resume")
+    assert resume.returncode == 2 and "checkpoint" in resume.stderr  # a finished run has none
