@@ -6,7 +6,9 @@ mapping:
   iters: 15
   batch_size: 4096
   voxel_size: 0.3
-  target_voxel_size: 0.1
+  dilation_shape: cross
+  max_samples: 49152
+  target_voxel_size: 0.15
   surface_samples: 2
   free_samples: 1
   behind_samples: 1

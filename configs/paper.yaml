@@ -24,9 +24,10 @@ mapping:
   behind_range: [0.1, 0.4]
   truncation: 0.5
   loss: mse
-  lr_features: 0.01
-  lr_decoders: 0.002
-  reg_weights: [1.0, 0.3, 0.1]
+  lr_features: 0.05
+  lr_decoders: 0.01
+  reg_weights: [0.01, 0.003, 0.001]
+  freeze_decoders_after: 10
   replay:
     enabled: true
 tracking:                 # the paper's pose estimation: gradient descent, 80 iterations = 20 + 20 + 40

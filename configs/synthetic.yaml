@@ -6,6 +6,9 @@ preprocess:
   max_range: 80.0
 field:
   resolution: 0.1
+  # Trilinear interpolation instead of the paper's concatenation: continuous across voxel faces, and
+  # measured better on the simulator's town (eval/bench_mapping.py; see the issue note).
+  corner_inputs: sum
 mapping:
   voxel_size: 0.1
   target_voxel_size: 0.02

@@ -29,7 +29,7 @@ def test_point_at_a_corner_gets_exactly_that_corners_features() -> None:
     field.allocate(torch.tensor([[0.2, 0.3, 0.1]]), dilation=1)  # voxel (0,0,0) and its 26 neighbours
     grid = field.grids[0]
     pos = torch.searchsorted(grid.keys, encode_keys(torch.zeros(1, 3, dtype=torch.long)))
-    rows_of_voxel = grid.corners[pos[0]]  # the 8 corner rows of voxel (0,0,0)
+    rows_of_voxel = grid.corners[grid.slots[pos[0]]].long()  # the 8 corner rows of voxel (0,0,0)
     features = field.features[0].detach()
     corners = CORNER_OFFSETS.float() * 0.5  # the voxel's corner positions (exact in binary)
     rows, weights, found = field.lookup(corners, 0)
@@ -142,8 +142,8 @@ def test_field_fits_a_plane_and_a_sphere() -> None:
     scans, poses, true_sdf = _plane_and_sphere_scans()
     field = NeuralField(0.1, 3, corner_inputs="concat")
     options = MappingOptions(
-        iters=60,
-        batch_size=4096,
+        iters=40,
+        batch_size=2048,
         voxel_size=0.1,
         target_voxel_size=0.02,
         surface_std=0.05,

@@ -26,8 +26,10 @@ def test_slam_on_simulated_tiny(sim_tiny: Path, tmp_path: Path) -> None:
     bound = BOUNDS["sim_tiny"]
     run = _slam(sim_tiny, tmp_path, bound["frames"], "--mesh")
     ate = evaluate_pair(pair_from_run(run)).ate["rmse"]
+    print(f"sim tiny: ATE {ate:.4f} m, fps {run.fps():.2f}")
     assert ate < bound["ate_m"], f"ATE {ate:.3f} m over the bound {bound['ate_m']} m"
     mesh = evaluate_mesh(run.run_dir / "mesh.ply", run.sequence().gt_map, MeshEvalOptions(sample_density=2500.0))
+    print(f"sim tiny mesh: C-L1 {mesh.chamfer_l1:.4f} m, F {mesh.fscore:.1f} %")
     assert mesh.chamfer_l1 < bound["chamfer_l1_m"], f"Chamfer-L1 {mesh.chamfer_l1:.3f} m"
 
 
@@ -36,4 +38,5 @@ def test_slam_on_kitti_tiny(kitti_tiny: Path, tmp_path: Path) -> None:
     run = _slam(kitti_tiny, tmp_path, bound["frames"], "--pose-source", bound["pose_source"])
     assert len(run.poses) == 25
     ate = evaluate_pair(pair_from_run(run)).ate["rmse"]
+    print(f"kitti tiny: ATE {ate:.4f} m, fps {run.fps():.2f}")
     assert ate < bound["ate_m"], f"ATE {ate:.3f} m over the bound {bound['ate_m']} m"

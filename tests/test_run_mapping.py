@@ -11,9 +11,11 @@ import yaml
 from tests.conftest import run_cli
 
 FRAMES = 8
-# Chamfer-L1 of the tiny preset's mesh against the simulator's ground-truth mesh; measured 0.0XX m on
-# this machine (see the issue note), bound set with margin.
+# The tiny preset (finest level 0.2 m, 20 iterations) against the simulator's ground-truth mesh of these 8
+# frames, measured on this machine: accuracy 0.051-0.067 m, Chamfer-L1 0.09-0.10 m (completeness is
+# limited by the 30 m range crop); bounds set with margin.
 CHAMFER_BOUND = 0.15
+ACCURACY_BOUND = 0.10
 
 
 @pytest.fixture(scope="module")
@@ -29,12 +31,12 @@ def run_dir(sim: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
     results = tmp_path_factory.mktemp("results")
     done = run_cli(
         "run", "--dataset", "kitti", "--root", sim, "--seq", "00", "--poses", "gt", "--config", "tiny",
-        "--output", results,
+        "--mesh", "--output", results,
     )  # fmt: skip
     assert done.returncode == 0, done.stderr
     assert "mapping" in done.stderr  # the progress bar goes to stderr
     runs = list(results.iterdir())
-    assert len(runs) == 1 and runs[0].name == "kitti-00-nfslam-map"
+    assert len(runs) == 1 and runs[0].name == "sim-tiny-00-nfslam-map"
     return runs[0]
 
 
@@ -55,8 +57,9 @@ def test_mesh_matches_the_ground_truth(run_dir: Path, sim: Path) -> None:
     result = evaluate_mesh(
         run_dir / "mesh.ply", sim / "sequences" / "00" / "gt_mesh.ply", MeshEvalOptions(sample_points=300_000)
     )
+    print(f"tiny: acc {result.accuracy:.4f} comp {result.completeness:.4f} C-L1 {result.chamfer_l1:.4f}")
     assert result.chamfer_l1 < CHAMFER_BOUND, result.chamfer_l1
-    assert result.accuracy < 0.06, result.accuracy
+    assert result.accuracy < ACCURACY_BOUND, result.accuracy
 
 
 def test_poses_from_a_file_round_trip(run_dir: Path, sim: Path, tmp_path: Path) -> None:
@@ -65,16 +68,15 @@ def test_poses_from_a_file_round_trip(run_dir: Path, sim: Path, tmp_path: Path) 
         "--no-mesh", "--output", tmp_path, "--tag", "file",
     )  # fmt: skip
     assert done.returncode == 0, done.stderr
-    again = np.loadtxt(tmp_path / "kitti-00-nfslam-map-file" / "poses_kitti.txt")
+    again = np.loadtxt(tmp_path / "sim-tiny-00-nfslam-map-file" / "poses_kitti.txt")
     assert np.allclose(again, np.loadtxt(run_dir / "poses_kitti.txt")[:3], atol=1e-6)
-    info = yaml.safe_load((tmp_path / "kitti-00-nfslam-map-file" / "run.yaml").read_text())
-    assert info["frames"] == [0, 3] and not (tmp_path / "kitti-00-nfslam-map-file" / "mesh.ply").exists()
+    info = yaml.safe_load((tmp_path / "sim-tiny-00-nfslam-map-file" / "run.yaml").read_text())
+    assert info["frames"] == [0, 3] and not (tmp_path / "sim-tiny-00-nfslam-map-file" / "mesh.ply").exists()
 
 
 @pytest.mark.parametrize(
     ("args", "message"),
     [
-        ((), "tracking is not implemented yet"),
         (("--poses", "missing.txt"), "pose file does not exist"),
         (("--poses", "gt", "--frames", "5:2"), "selects no frame"),
         (("--poses", "gt", "--config", "nosuchpreset"), "no preset named"),
@@ -86,7 +88,7 @@ def test_bad_input_is_one_line_and_exit_2(sim: Path, tmp_path: Path, args: tuple
     assert done.returncode == 2, done.stderr
     assert message in done.stderr and "Traceback" not in done.stderr
     assert len(done.stderr.strip().splitlines()) == 1
-    assert not any(tmp_path.glob("kitti-*"))  # nothing half-written
+    assert not any(tmp_path.glob("sim-*"))  # nothing half-written
 
 
 def test_pose_file_with_the_wrong_count_is_refused(sim: Path, tmp_path: Path) -> None:

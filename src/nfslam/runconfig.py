@@ -71,6 +71,10 @@ class MappingOptions:
     batch_size: int = 16384  # samples per iteration; 0 = all of the frame's samples
     voxel_size: float = 0.2  # m; scan down-sampling before sampling
     dilation: int = 1  # voxels allocated around each newly observed voxel, at every level
+    dilation_shape: Literal["cube", "cross"] = "cube"  # all (2d+1)³ neighbours, or along the axes only
+    # Samples per frame at most (0: all): points are drawn at random so that sampling, nearest neighbours
+    # and the frame-local tables cost no more than the iterations use (about iters · batch_size).
+    max_samples: int = 0
     # m; cloud the target distances are measured to: the cropped scan down-sampled at this size (0: as is)
     target_voxel_size: float = 0.05
     surface_samples: int = 3  # per point, along the ray with Gaussian offsets
@@ -88,12 +92,17 @@ class MappingOptions:
     disc_radius: float = 0.5  # m
     loss: Literal["mse", "bce"] = "mse"  # paper eq. 3; "bce": SHINE-Mapping's sigmoid/BCE
     bce_scale: float = 0.1  # m; sigmoid scale of the BCE loss
-    lr_features: float = 0.01
-    lr_decoders: float = 0.002
+    # Adam is re-created per frame (SHINE-Mapping's incremental mode): with 50 or fewer iterations per
+    # frame, smaller rates leave the field far from converged (a flat, biased SDF).
+    lr_features: float = 0.05
+    lr_decoders: float = 0.01
     # γ_k per level, coarse → fine: importance-weighted feature regularisation (forgetting), larger for
     # coarse levels so the whole geometry stays while details may still update.
-    reg_weights: list[float] = field(default_factory=lambda: [1.0, 0.3, 0.1])
-    freeze_decoders_after: int = 0  # frames after which the MLPs stop training (0: never)
+    reg_weights: list[float] = field(default_factory=lambda: [0.01, 0.003, 0.001])
+    # Frames after which the MLPs stop training (0: never). The MLPs are shared by the whole map: if they
+    # keep adapting to new streets, streets mapped long ago drift (catastrophic forgetting that no feature
+    # regulariser can stop); SHINE-Mapping freezes its decoder the same way.
+    freeze_decoders_after: int = 10
     replay: ReplayOptions = field(default_factory=ReplayOptions)
     seed: int = 0  # sampling randomness
 

@@ -19,16 +19,22 @@ CORNER_OFFSETS = torch.tensor([[(j >> 2) & 1, (j >> 1) & 1, j & 1] for j in rang
 
 
 class SparseGrid:
-    """Voxel and corner bookkeeping of one level (the features themselves live in `NeuralField`)."""
+    """Voxel and corner bookkeeping of one level (the features themselves live in `NeuralField`).
+
+    Sorted key arrays carry only small per-entry payloads (a voxel's slot, a corner's row), so merging a
+    scan's new voxels in moves 12 bytes per entry; the (V, 8) corner table itself stays in insertion order
+    and only grows, by doubling.
+    """
 
     def __init__(self, voxel_size: float, device: torch.device) -> None:
         self.voxel_size = float(voxel_size)
         self.device = device
         empty = torch.zeros(0, dtype=torch.long, device=device)
         self.keys = empty.clone()  # (V,) sorted voxel keys
-        self.corners = torch.zeros((0, 8), dtype=torch.long, device=device)  # (V, 8) corner rows
+        self.slots = torch.zeros(0, dtype=torch.int32, device=device)  # (V,) slot of each sorted key
+        self._corners = torch.zeros((0, 8), dtype=torch.int32, device=device)  # (capacity, 8) rows, by slot
         self.corner_keys = empty.clone()  # (C,) sorted corner keys
-        self.corner_rows = empty.clone()  # (C,) feature row of each sorted corner key
+        self.corner_rows = torch.zeros(0, dtype=torch.int32, device=device)  # (C,) row of each sorted key
         self.observed = empty.clone()  # (O,) sorted keys of voxels that held a measured point (dilation)
         self.offsets = CORNER_OFFSETS.to(device)
 
@@ -40,7 +46,12 @@ class SparseGrid:
     def num_corners(self) -> int:
         return int(self.corner_keys.numel())
 
-    def allocate(self, points: torch.Tensor, dilation: int = 0) -> int:
+    @property
+    def corners(self) -> torch.Tensor:
+        """(V, 8) int32 feature rows of each voxel's corners, in slot (insertion) order."""
+        return self._corners[: self.num_voxels]
+
+    def allocate(self, points: torch.Tensor, dilation: int = 0, shape: str = "cube") -> int:
         """Allocate the voxels containing `points` (N, 3) and their corners; returns how many corner rows
         were added (new rows are numbered `num_corners_before + arange(added)`).
 
@@ -48,36 +59,50 @@ class SparseGrid:
         (2d+1)³ neighbourhood, so that the band around a surface holds voxels on both of its sides (free
         space in front, inside behind) even where rays graze it and all samples stay close to it. Only
         newly observed voxels are dilated, so the cost per scan follows what is new, not the scan size.
+        `shape="cross"` dilates along the axes only (offsets with |dx| + |dy| + |dz| <= d: 7 voxels instead
+        of 27 for d = 1), which still puts voxels on both sides of any surface at a third of the cost.
         """
         coords = torch.floor(points / self.voxel_size).long()
         coords = coords[in_key_range(coords)]
-        keys = torch.unique(encode_keys(coords))
+        keys = encode_keys(coords)
+        # Look the points' voxels up first and sort only the unknown ones: after the first scans of a
+        # street most points fall in voxels the map already has.
         if dilation > 0:
             _, seen = sorted_lookup(self.observed, keys)
-            fresh_obs = keys[~seen]
+            fresh_obs = torch.unique(keys[~seen])
             if fresh_obs.numel() == 0:
                 return 0
-            self.observed, _ = merge_sorted(self.observed, self.observed, fresh_obs, fresh_obs)
+            self.observed = merge_sorted(self.observed, None, fresh_obs, None)[0]
             r = torch.arange(-dilation, dilation + 1, device=self.device)
             nbr = torch.stack(torch.meshgrid(r, r, r, indexing="ij"), dim=-1).reshape(-1, 3)
-            around = decode_keys(fresh_obs)[:, None, :] + nbr[None]
-            around = around.reshape(-1, 3)
-            keys = torch.unique(encode_keys(around[in_key_range(around)]))
+            if shape == "cross":
+                nbr = nbr[nbr.abs().sum(dim=1) <= dilation]
+            around = (decode_keys(fresh_obs)[:, None, :] + nbr[None]).reshape(-1, 3)
+            keys = encode_keys(around[in_key_range(around)])
         _, found = sorted_lookup(self.keys, keys)
-        new = keys[~found]
+        new = torch.unique(keys[~found])
         if new.numel() == 0:
             return 0
         corner_keys = encode_keys(decode_keys(new)[:, None, :] + self.offsets[None])  # (Vn, 8)
         unique_corners, inverse = torch.unique(corner_keys.reshape(-1), return_inverse=True)
         pos, known = sorted_lookup(self.corner_keys, unique_corners)
-        rows = torch.empty_like(unique_corners)
+        rows = torch.empty(unique_corners.shape, dtype=torch.int32, device=self.device)
         rows[known] = self.corner_rows[pos[known]]
         fresh = unique_corners[~known]
         first_row = self.num_corners
-        fresh_rows = torch.arange(first_row, first_row + fresh.numel(), device=self.device)
+        fresh_rows = torch.arange(first_row, first_row + fresh.numel(), dtype=torch.int32, device=self.device)
         rows[~known] = fresh_rows
         self.corner_keys, self.corner_rows = merge_sorted(self.corner_keys, self.corner_rows, fresh, fresh_rows)
-        self.keys, self.corners = merge_sorted(self.keys, self.corners, new, rows[inverse].view(-1, 8))
+        # New voxels take the next slots of the (insertion-ordered) corner table.
+        v = self.num_voxels
+        if v + new.numel() > self._corners.shape[0]:
+            capacity = max(v + new.numel(), 2 * self._corners.shape[0], 4096)
+            grown = torch.empty((capacity, 8), dtype=torch.int32, device=self.device)
+            grown[:v] = self._corners[:v]
+            self._corners = grown
+        self._corners[v : v + new.numel()] = rows[inverse].view(-1, 8)
+        new_slots = torch.arange(v, v + new.numel(), dtype=torch.int32, device=self.device)
+        self.keys, self.slots = merge_sorted(self.keys, self.slots, new, new_slots)
         return int(fresh.numel())
 
     def lookup(self, points: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
@@ -93,7 +118,7 @@ class SparseGrid:
         pos, found = sorted_lookup(self.keys, encode_keys(coords))
         found &= in_key_range(coords)
         if self.num_voxels:
-            rows = self.corners[pos]
+            rows = self._corners[self.slots[pos].long()].long()
         else:
             rows = torch.zeros((points.shape[0], 8), dtype=torch.long, device=points.device)
         rows = torch.where(found[:, None], rows, torch.zeros_like(rows))
@@ -126,6 +151,7 @@ class SparseGrid:
     def state(self) -> dict[str, torch.Tensor]:
         return {
             "keys": self.keys,
+            "slots": self.slots,
             "corners": self.corners,
             "corner_keys": self.corner_keys,
             "corner_rows": self.corner_rows,
@@ -133,5 +159,6 @@ class SparseGrid:
         }
 
     def load_state(self, state: dict[str, torch.Tensor]) -> None:
-        for name in ("keys", "corners", "corner_keys", "corner_rows", "observed"):
+        for name in ("keys", "slots", "corner_keys", "corner_rows", "observed"):
             setattr(self, name, state[name].to(self.device))
+        self._corners = state["corners"].to(self.device, torch.int32).clone()

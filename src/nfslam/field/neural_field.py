@@ -117,14 +117,14 @@ class NeuralField(nn.Module):
         rows = torch.randn((n, self.feature_dim), generator=self._gen) * self.feature_std
         return rows.to(self.device)
 
-    def allocate(self, points: torch.Tensor, dilation: int = 0) -> list[int]:
+    def allocate(self, points: torch.Tensor, dilation: int = 0, shape: str = "cube") -> list[int]:
         """Allocate, at every level, the voxels containing `points` (N, 3, world frame), plus `dilation`
         voxels around newly observed ones (see `SparseGrid.allocate`); returns the number of new corner
         rows per level. Cheap when nothing is new (one sorted look-up per level)."""
         points = points.to(self.device, torch.float32)
         added = []
         for k, grid in enumerate(self.grids):
-            n_new = grid.allocate(points, dilation)
+            n_new = grid.allocate(points, dilation, shape)
             if n_new:
                 self._ensure_capacity(k, grid.num_corners)
             added.append(n_new)

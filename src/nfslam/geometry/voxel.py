@@ -53,23 +53,25 @@ def sorted_lookup(sorted_keys: torch.Tensor, queries: torch.Tensor) -> tuple[tor
 
 
 def merge_sorted(
-    a_keys: torch.Tensor, a_vals: torch.Tensor, b_keys: torch.Tensor, b_vals: torch.Tensor
-) -> tuple[torch.Tensor, torch.Tensor]:
-    """Merge two sorted, disjoint key arrays (with rows of values alongside) in O(len(a) + len(b)).
+    a_keys: torch.Tensor, a_vals: torch.Tensor | None, b_keys: torch.Tensor, b_vals: torch.Tensor | None
+) -> tuple[torch.Tensor, torch.Tensor | None]:
+    """Merge two sorted, disjoint key arrays (with rows of values alongside, or None) in O(len(a) + len(b)).
 
     Re-sorting the whole table each frame would cost O(V log V) for a handful of new voxels; instead each
     new key's final slot is its insertion point in `a` plus its rank in `b`, and `a` fills the rest.
     """
     n = a_keys.numel() + b_keys.numel()
     slot_b = torch.searchsorted(a_keys, b_keys) + torch.arange(b_keys.numel(), device=b_keys.device)
-    is_b = torch.zeros(n, dtype=torch.bool, device=a_keys.device)
-    is_b[slot_b] = True
+    is_a = torch.ones(n, dtype=torch.bool, device=a_keys.device)
+    is_a[slot_b] = False
     keys = torch.empty(n, dtype=a_keys.dtype, device=a_keys.device)
-    vals = torch.empty((n, *a_vals.shape[1:]), dtype=a_vals.dtype, device=a_vals.device)
     keys[slot_b] = b_keys
+    keys[is_a] = a_keys
+    if a_vals is None or b_vals is None:
+        return keys, None
+    vals = torch.empty((n, *a_vals.shape[1:]), dtype=a_vals.dtype, device=a_vals.device)
     vals[slot_b] = b_vals
-    keys[~is_b] = a_keys
-    vals[~is_b] = a_vals
+    vals[is_a] = a_vals
     return keys, vals
 
 

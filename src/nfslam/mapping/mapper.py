@@ -126,8 +126,14 @@ class Mapper:
             stats.stage_ms = dict(clock.ms)
             return stats
 
+        per_point = opt.surface_samples + opt.free_samples + opt.behind_samples
+        sampled = hits
+        if opt.max_samples and hits.shape[0] * per_point > opt.max_samples:
+            keep = max(1, opt.max_samples // max(per_point, 1))
+            pick = torch.randperm(hits.shape[0], generator=self._cpu_gen)[:keep].to(self.device)
+            sampled = hits[pick]
         rays = sample_rays(
-            hits,
+            sampled,
             origin,
             opt.surface_samples,
             opt.surface_std,
@@ -138,7 +144,7 @@ class Mapper:
             self._gen,
         )
         clock.lap("sampling")
-        stats.new_corners = self.field.allocate(hits, opt.dilation)
+        stats.new_corners = self.field.allocate(hits, opt.dilation, opt.dilation_shape)
         self._grow_state()
         clock.lap("allocate")
 
@@ -158,11 +164,15 @@ class Mapper:
         clock.lap("replay")
 
         # Keep samples inside the coarsest level's allocated voxels; the rest cannot be trained.
-        inside = self.field.contains(rays.points, level=0)
-        ray_pts, ray_sign, kinds = rays.points[inside], rays.sign[inside], rays.kind[inside]
-        samples = torch.cat((ray_pts, replay_pts))
-        kinds = torch.cat((kinds, torch.full((len(replay_pts),), REPLAY, dtype=torch.uint8, device=self.device)))
-        levels = self._lookup(samples)
+        samples = torch.cat((rays.points, replay_pts))
+        kinds = torch.cat((rays.kind, torch.full((len(replay_pts),), REPLAY, dtype=torch.uint8, device=self.device)))
+        coarse = self.field.lookup(samples, 0)
+        inside = coarse[2]
+        n_rays = len(rays)
+        ray_pts, ray_sign = rays.points[inside[:n_rays]], rays.sign[inside[:n_rays]]
+        replay_target = replay_target[inside[n_rays:]]
+        samples, kinds = samples[inside], kinds[inside]
+        levels = self._lookup(samples, tuple(t[inside] for t in coarse))
         clock.lap("lookup")
 
         plane = opt.target == "plane"
@@ -175,7 +185,8 @@ class Mapper:
         stats.samples = int(len(samples))
         counts = torch.bincount(kinds.long(), minlength=len(KIND_NAMES)).tolist()
         stats.samples_by_kind = {name: int(c) for name, c in zip(KIND_NAMES, counts, strict=True)}
-        stats.loss = self._optimise(levels, target, clock)
+        if len(samples):
+            stats.loss = self._optimise(levels, target, clock)
         self.frames += 1
 
         if opt.replay.enabled:
@@ -194,11 +205,17 @@ class Mapper:
                 self.anchor[k] = torch.cat((self.anchor[k], fresh))
                 self.importance[k] = torch.cat((self.importance[k], torch.zeros_like(fresh)))
 
-    def _lookup(self, samples: torch.Tensor) -> list[_LevelData]:
-        """Per level: the frame's touched rows and each sample's corners as indices into them."""
+    def _lookup(
+        self, samples: torch.Tensor, coarsest: tuple[torch.Tensor, torch.Tensor, torch.Tensor] | None = None
+    ) -> list[_LevelData]:
+        """Per level: the frame's touched rows and each sample's corners as indices into them (the
+        coarsest level's look-up may be passed in when the caller already made it)."""
         out = []
         for k in range(self.field.num_levels):
-            rows, weights, found = self.field.lookup(samples, k)
+            if k == 0 and coarsest is not None:
+                rows, weights, found = coarsest
+            else:
+                rows, weights, found = self.field.lookup(samples, k)
             # Compact the touched rows without sorting: mark them in a table as long as the level's row
             # count, number the marks by a prefix sum. O(rows + S·8), several times faster than unique.
             mark = torch.zeros(self.field.grids[k].num_corners + 1, dtype=torch.int32, device=self.device)
@@ -284,8 +301,8 @@ class Mapper:
         return loss_value
 
     def _reconstruct_for_replay(self, hits: torch.Tensor, origin: torch.Tensor) -> None:
-        """Project this scan's points onto the field's zero level set (x - sdf·n, n = ∇sdf/|∇sdf|) and
-        keep the well-formed ones (inside the finest level, near the surface, |∇sdf| close to 1)."""
+        """Project this scan's points onto the field's zero level set and keep the well-formed ones (inside
+        the finest level, a clear gradient, a short step)."""
         near = torch.linalg.vector_norm(hits - origin, dim=1) <= self.replay.radius
         pts = hits[near]
         cap = 2 * self.options.replay.points_per_frame
@@ -306,9 +323,12 @@ class Mapper:
                 p.requires_grad_(True)
         sdf, grad = sdf.detach(), grad.detach()
         norm = torch.linalg.vector_norm(grad, dim=1)
-        ok = valid & (sdf.abs() < self.options.surface_std) & (norm > 0.5) & (norm < 1.5)
+        # One Newton step onto the zero level set (x - sdf ∇/|∇|²): the learnt field's slope is not exactly
+        # 1 (truncated, nearest-point targets), so the step is scaled by it rather than assumed unit.
+        step = sdf / norm.clamp_min(1e-6)
+        ok = valid & (norm > 0.1) & (step.abs() < 2.0 * self.options.surface_std)
         normals = grad[ok] / norm[ok, None]
-        projected = pts.detach()[ok] - sdf[ok, None] * normals
+        projected = pts.detach()[ok] - step[ok, None] * normals
         self.replay.add(projected, normals, origin)
 
     # -- bookkeeping ---------------------------------------------------------------------------------------
