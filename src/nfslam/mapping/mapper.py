@@ -99,6 +99,7 @@ class Mapper:
         self.reg_weights = list(options.reg_weights) * (n if len(options.reg_weights) == 1 else 1)
         self.importance = [torch.zeros((0, field.feature_dim), device=self.device) for _ in range(n)]
         self.anchor = [torch.zeros((0, field.feature_dim), device=self.device) for _ in range(n)]
+        self._rows_ready = [0] * n  # rows whose anchor has been initialised, per level
         replay = options.replay
         self.replay = ReplayBuffer(replay.capacity, replay.radius, replay.voxel_size or field.resolution, self.device)
         self.frames = 0
@@ -197,13 +198,24 @@ class Mapper:
 
     # -- pieces --------------------------------------------------------------------------------------------
     def _grow_state(self) -> None:
-        """Extend importance (zeros) and anchors (the rows' initial values) to newly allocated rows."""
+        """Extend importance (zeros) and anchors (the rows' initial values) to newly allocated rows.
+
+        Both follow the feature table's capacity (which doubles), so growing them is amortised O(1) per
+        new row instead of a copy of the whole table every frame."""
         for k, grid in enumerate(self.field.grids):
-            have, need = self.anchor[k].shape[0], grid.num_corners
-            if need > have:
-                fresh = self.field.features[k].detach()[have:need]
-                self.anchor[k] = torch.cat((self.anchor[k], fresh))
-                self.importance[k] = torch.cat((self.importance[k], torch.zeros_like(fresh)))
+            table = self.field.features[k].detach()
+            if self.anchor[k].shape[0] < table.shape[0]:
+                have = self.anchor[k].shape[0]
+                anchor = torch.empty_like(table)
+                anchor[:have] = self.anchor[k]
+                importance = torch.zeros_like(table)
+                importance[:have] = self.importance[k]
+                self.anchor[k], self.importance[k] = anchor, importance
+                self._rows_ready[k] = min(self._rows_ready[k], have)
+            ready, need = self._rows_ready[k], grid.num_corners
+            if need > ready:
+                self.anchor[k][ready:need] = table[ready:need]
+                self._rows_ready[k] = need
 
     def _lookup(
         self, samples: torch.Tensor, coarsest: tuple[torch.Tensor, torch.Tensor, torch.Tensor] | None = None
@@ -334,5 +346,5 @@ class Mapper:
     # -- bookkeeping ---------------------------------------------------------------------------------------
     def memory_bytes(self) -> int:
         """Bytes of the mapper's own state (importance, anchors, replay buffer), besides the field's."""
-        total = sum(t.numel() * t.element_size() for t in self.importance + self.anchor)
+        total = sum(t.numel() * t.element_size() for t in self.importance + self.anchor)  # allocated capacity
         return int(total + self.replay.memory_bytes())
