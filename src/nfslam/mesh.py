@@ -12,7 +12,9 @@ the surface itself is only trusted where it was observed, as SHINE-Mapping's oct
 
 `levels=1` meshes the coarsest level's prediction alone over the same region (the paper's Fig. 4a);
 `color_by_level` colours the full mesh by how far the coarse level alone is from it (what the finer
-levels add).
+levels add). `label_mesh` colours a mesh by the class the field's semantic head predicts at its vertices
+(SemanticKITTI's colour map, the paper's Fig. 1) and returns those classes, which a run directory keeps
+beside mesh.ply as `mesh_labels.npy` (one uint8 training class per vertex, in the PLY's vertex order).
 """
 
 from __future__ import annotations
@@ -158,6 +160,24 @@ def _colormap(x: np.ndarray) -> np.ndarray:
     blue, white, red = np.array([0.2, 0.3, 0.9]), np.array([0.95, 0.95, 0.95]), np.array([0.85, 0.1, 0.1])
     low = blue + (white - blue) * np.clip(2 * t, 0, 1)
     return np.where(t < 0.5, low, white + (red - white) * np.clip(2 * t - 1, 0, 1))
+
+
+MESH_LABELS = "mesh_labels.npy"
+
+
+def label_mesh(field: NeuralField, mesh: o3d.geometry.TriangleMesh) -> np.ndarray:
+    """(V,) uint8 predicted training class per vertex; colours the mesh's vertices by class in place."""
+    from nfslam.semantics import class_colors
+
+    if not field.has_semantics:
+        raise ValueError("the field has no semantic head")
+    verts = np.asarray(mesh.vertices)
+    if len(verts) == 0:
+        return np.zeros(0, np.uint8)
+    pts = torch.from_numpy(verts).float().to(field.device)
+    labels = field.classify(pts).cpu().numpy().astype(np.uint8)
+    mesh.vertex_colors = o3d.utility.Vector3dVector(class_colors()[labels])
+    return labels
 
 
 def write_mesh(mesh: o3d.geometry.TriangleMesh, path: Path) -> None:

@@ -19,6 +19,7 @@ import numpy as np
 import torch
 
 from nfslam.datasets import Sequence
+from nfslam.datasets.base import Frame
 from nfslam.errors import InputError
 from nfslam.field import NeuralField
 from nfslam.mapping import Mapper, MapStats
@@ -88,8 +89,14 @@ class Pipeline:
         if poses is not None and len(poses) != len(sequence):
             raise ValueError(f"{len(poses)} poses for {len(sequence)} scans")
         self.poses = None if poses is None else np.asarray(poses, dtype=np.float64)
-        self.field = NeuralField.from_options(config.field, self.device)
-        self.mapper = Mapper(self.field, config.mapping, profile=profile)
+        self.semantics = config.semantics.enabled
+        if self.semantics and not sequence.has_labels:
+            raise InputError(
+                Path(sequence.root),
+                f"--semantics: sequence {sequence.name} has no labels (no labels/*.label SemanticKITTI files)",
+            )
+        self.field = NeuralField.from_options(config.field, self.device, config.semantics)
+        self.mapper = Mapper(self.field, config.mapping, profile=profile, semantics=config.semantics)
         self.odometry = None if poses is not None else FieldOdometry(self.field, config.tracking)
 
     def checkpoint_state(self, next_frame: int) -> dict:
@@ -102,11 +109,16 @@ class Pipeline:
         return int(state["next_frame"])
 
     # -- the steps -----------------------------------------------------------------------------------------
+    def crop_mask(self, points: np.ndarray) -> np.ndarray:
+        """(N,) bool: the points the range crop keeps (so per-point labels can follow the points)."""
+        pre = self.config.preprocess
+        r = np.linalg.norm(points, axis=1)
+        return (r >= pre.min_range) & (r <= pre.max_range)
+
     def preprocess(self, points: np.ndarray, path: Path | None = None) -> np.ndarray:
         """Range crop (config `preprocess`): what every method does to a scan before using it."""
         pre = self.config.preprocess
-        r = np.linalg.norm(points, axis=1)
-        kept = points[(r >= pre.min_range) & (r <= pre.max_range)]
+        kept = points[self.crop_mask(points)]
         if len(kept) == 0:
             raise InputError(
                 path, f"scan has no points between {pre.min_range} m and {pre.max_range} m (empty after cropping)"
@@ -125,17 +137,28 @@ class Pipeline:
         self.odometry.accept(pose)
         return pose, "" if result is None else result.flags
 
-    def map(self, points: np.ndarray, pose: np.ndarray) -> MapStats:
-        """Train the field on the scan at its pose."""
-        return self.mapper.update(points, pose)
+    def map(self, points: np.ndarray, pose: np.ndarray, labels: np.ndarray | None = None) -> MapStats:
+        """Train the field on the scan at its pose (and, with semantics on, on its training classes)."""
+        return self.mapper.update(points, pose, labels)
+
+    def labels_of(self, frame: Frame) -> np.ndarray | None:
+        """Training classes (0..19) of the points `preprocess` keeps, or None with semantics off."""
+        if not self.semantics:
+            return None
+        if frame.labels is None:
+            raise InputError(frame.path, "--semantics: this scan has no labels")
+        from nfslam.semantics import to_train_ids
+
+        return to_train_ids(frame.labels)[self.crop_mask(frame.points)]
 
     def step(self, index: int) -> FrameResult:
         frame = self.sequence[index]
         points = self.preprocess(frame.points, frame.path)
+        labels = self.labels_of(frame)
         t0 = time.perf_counter()
         pose, flags = self.track(index, points)
         t1 = time.perf_counter()
-        stats = self.map(points, pose)
+        stats = self.map(points, pose, labels)
         if self.device.type == "cuda":
             torch.cuda.synchronize()
         t2 = time.perf_counter()

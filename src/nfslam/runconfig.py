@@ -108,6 +108,41 @@ class MappingOptions:
 
 
 @dataclass
+class SemanticOptions:
+    """Semantic mapping (paper Sec. 3.B, last paragraph): SemanticKITTI classes learnt with the SDF.
+
+    Off by default; when off, nothing semantic is allocated and every result is bit-identical to a run
+    without this section."""
+
+    enabled: bool = False
+    # How a sample's class is encoded as the semantic head's target: "onehot" (20 channels, the paper) or
+    # "embedding" (a learned code of `embedding_dim` numbers per class; fewer MLP outputs).
+    encoding: Literal["onehot", "embedding"] = "onehot"
+    embedding_dim: int = 8
+    feature_dim: int = 8  # semantic features per corner, per level (the geometry keeps field.feature_dim)
+    hidden_dim: int = 32  # neurons per hidden layer of each level's semantic MLP
+    # "mse": the paper's loss, MSE to the encoded label (one-hot / the class code); "ce": cross-entropy
+    # over the class scores.
+    # No loss weight: the semantic tables and MLPs share no parameter with the geometry, and Adam normalises
+    # each parameter's step, so a weight beside the SDF loss would change nothing.
+    loss: Literal["mse", "ce"] = "mse"
+    batch_size: int = 0  # labelled samples per iteration; 0 = mapping.batch_size
+
+    def field_kwargs(self) -> dict[str, int | bool]:
+        """The `NeuralField` constructor arguments this section sets."""
+        from nfslam.semantics import NUM_CLASSES
+
+        dim = NUM_CLASSES if self.encoding == "onehot" else int(self.embedding_dim)
+        return {
+            "semantic_dim": dim,
+            "semantic_feature_dim": int(self.feature_dim),
+            "semantic_hidden_dim": int(self.hidden_dim),
+            "semantic_classes": NUM_CLASSES,
+            "semantic_embedding": self.encoding == "embedding",
+        }
+
+
+@dataclass
 class RunConfig:
     dataset: DatasetOptions = field(default_factory=DatasetOptions)
     preprocess: PreprocessOptions = field(default_factory=PreprocessOptions)
@@ -115,6 +150,7 @@ class RunConfig:
     field: FieldOptions = dataclasses.field(default_factory=FieldOptions)
     mapping: MappingOptions = dataclasses.field(default_factory=MappingOptions)
     tracking: TrackingOptions = dataclasses.field(default_factory=TrackingOptions)
+    semantics: SemanticOptions = dataclasses.field(default_factory=SemanticOptions)
     device: str = "cpu"  # torch device for the field and the mapper: cpu, cuda, cuda:1, ...
 
 

@@ -28,6 +28,7 @@ class RunOutcome:
     step_ms: list[float] = field(default_factory=list)
     flagged: int = 0
     mesh_path: Path | None = None
+    labels_path: Path | None = None  # mesh_labels.npy (semantics on)
     triangles: int = 0
 
 
@@ -79,9 +80,19 @@ def run_pipeline(
             if checkpoint_every > 0 and (index + 1 - start) % checkpoint_every == 0 and index + 1 < stop:
                 save_checkpoint(run_dir / CHECKPOINT, pipeline.checkpoint_state(index + 1))
         if mesh:
+            from nfslam.mesh import MESH_LABELS, label_mesh
+
             m = pipeline.mesh(mesh_resolution, mesh_levels, color_by_level)
             outcome.triangles = len(m.triangles)
+            labels = label_mesh(pipeline.field, m) if pipeline.field.has_semantics else None
             outcome.mesh_path = writer.write_mesh(m)
+            # Per-vertex classes beside the mesh; a stale file from an earlier semantic run must not stay.
+            labels_path = run_dir / MESH_LABELS
+            if labels is None:
+                labels_path.unlink(missing_ok=True)
+            else:
+                np.save(labels_path, labels)
+                outcome.labels_path = labels_path
     except KeyboardInterrupt:
         writer.close("interrupted")  # the last checkpoint stays for --resume
         raise

@@ -7,7 +7,7 @@ imports (evo, Open3D, matplotlib) happen inside the commands, so other commands 
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Any
 
 import typer
 
@@ -178,9 +178,23 @@ def eval_mesh(
         Path | None,
         typer.Option("--save-errors", help="Write the evaluated predicted points coloured by error (PLY)."),
     ] = None,
+    semantics: Annotated[
+        bool,
+        typer.Option(
+            "--semantics",
+            help="Also per-class and mean IoU of the class-labelled mesh (a run made with --semantics --mesh) "
+            "against labelled ground truth (simulator gt_cloud.label, else the run's labelled scans at "
+            "ground-truth poses), by nearest-neighbour transfer.",
+        ),
+    ] = False,
+    semantic_max_dist: Annotated[
+        float,
+        typer.Option("--semantic-max-dist", help="Ground-truth points farther from the mesh are unmapped (m)."),
+    ] = 0.5,
     save: SaveOpt = True,
 ) -> None:
-    """Map quality (SHINE-Mapping / PIN-SLAM protocol): accuracy, completeness, Chamfer-L1/L2, P/R/F."""
+    """Map quality (SHINE-Mapping / PIN-SLAM protocol): accuracy, completeness, Chamfer-L1/L2, P/R/F;
+    with --semantics also per-class IoU."""
     from nfslam.evaluation.mesh_metrics import (
         MeshEvalOptions,
         evaluate_geometries,
@@ -231,6 +245,19 @@ def eval_mesh(
             jobs.append((pred, gt, None, pred.name))
     if save_errors is not None and len(jobs) != 1:
         raise InputError(save_errors, f"--save-errors takes one prediction, {len(jobs)} were given")
+    sem_options = None
+    if semantics:
+        from nfslam.evaluation.semantic_metrics import SemanticEvalOptions
+        from nfslam.mesh import MESH_LABELS
+
+        sem_options = SemanticEvalOptions(max_distance=semantic_max_dist)
+        sem_options.check()
+        for pred_file, _, run_dir, _ in jobs:
+            if run_dir is None:
+                raise InputError(pred_file, "--semantics evaluates run directories (their mesh_labels.npy)")
+            if not (run_dir / MESH_LABELS).is_file():
+                raise InputError(run_dir / MESH_LABELS, "missing: the run was made without --semantics --mesh")
+    semantic_results = []
 
     gt_cache: dict[Path, object] = {}
     rows = []
@@ -252,4 +279,43 @@ def eval_mesh(
         if save_errors is not None:
             write_errors(result, save_errors)
             err_console.print(f"wrote {save_errors}", highlight=False, soft_wrap=True)
+        if sem_options is not None and run_dir is not None:
+            semantic_results.append((label, _semantic_eval(run_dir, pred_file, sem_options, save)))
     render(rows, MESH_COLUMNS, style, console, title="Mesh quality")
+    for label, sem in semantic_results:
+        _render_semantics(label, sem, style)
+
+
+def _semantic_eval(run_dir: Path, mesh_file: Path, options: Any, save: bool) -> Any:
+    """Per-class IoU of one run's labelled mesh (into metrics.json as "semantics")."""
+    from nfslam.evaluation.semantic_metrics import read_labelled_mesh, run_ground_truth, semantic_iou
+    from nfslam.mesh import MESH_LABELS
+    from nfslam.results import Run, write_metrics
+
+    pred = read_labelled_mesh(mesh_file, run_dir / MESH_LABELS)
+    result = semantic_iou(pred, run_ground_truth(Run.load(run_dir), options), options)
+    for note in result.notes:
+        _note(f"{run_dir.name}: {note}")
+    if save:
+        write_metrics(run_dir, "semantics", result.as_dict())
+    return result
+
+
+def _render_semantics(label: str, result: Any, style: str) -> None:
+    from nfslam.evaluation.semantic_metrics import semantic_rows
+    from nfslam.evaluation.tables import Column, render
+
+    columns = [
+        Column("class", "class", numeric=False),
+        Column("gt_points", "GT pts"),
+        Column("iou", "IoU [%]", "{:.1f}"),
+    ]
+    r: Any = result  # a SemanticResult
+    render(semantic_rows(r), columns, style, console, title=f"Semantic IoU: {label}")
+    if style == "rich":
+        console.print(
+            f"mean IoU {r.mean_iou:.1f} %, point accuracy {r.accuracy:.1f} %; {r.coverage:.1f} % of "
+            f"{r.total} labelled GT points lie within {r.options.max_distance} m of the mesh",
+            highlight=False,
+        )
+    _note(f"{label}: semantic ground truth: {r.gt_source}")

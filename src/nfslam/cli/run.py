@@ -123,6 +123,18 @@ def run(
     max_range: Annotated[
         float | None, typer.Option("--max-range", help="Metres. Overrides config key preprocess.max_range.")
     ] = None,
+    semantics: Annotated[
+        bool | None,
+        typer.Option(
+            "--semantics/--no-semantics",
+            help="Learn SemanticKITTI classes with the geometry (needs labels/*.label); the mesh is coloured "
+            "by class and mesh_labels.npy written. Overrides config key semantics.enabled.",
+        ),
+    ] = None,
+    semantic_encoding: Annotated[
+        str | None,
+        typer.Option("--semantic-encoding", help="onehot or embedding. Overrides config key semantics.encoding."),
+    ] = None,
     pose_source: PoseSourceOpt = None,
     vertical_correction: VerticalCorrectionOpt = None,
     gt_poses: GtPosesOpt = None,
@@ -158,6 +170,8 @@ def run(
         preprocess__max_range=max_range,
         dataset__pose_source=pose_source,
         dataset__vertical_correction=vertical_correction,
+        semantics__enabled=semantics,
+        semantics__encoding=semantic_encoding,
     )
     if mesh_resolution is not None and mesh_resolution <= 0:
         raise InputError(None, f"--mesh-resolution must be > 0, not {mesh_resolution}")
@@ -237,6 +251,11 @@ def run(
     table.add_row("map memory", f"{memory:.1f} MiB")
     if outcome.mesh_path:
         table.add_row("mesh", f"{outcome.mesh_path} ({outcome.triangles:,} triangles)")
+    if pipeline.field.has_semantics:
+        sem = pipeline.field.semantic_memory_bytes() / 2**20
+        table.add_row("semantic memory", f"{sem:.1f} MiB of the map (features, MLPs)")
+        if outcome.labels_path:
+            table.add_row("mesh classes", f"{outcome.labels_path} (evaluate: nfslam eval-mesh RUN --semantics)")
     console.print(table)
     if demo:
         _demo_summary(run_dir)

@@ -5,6 +5,14 @@ coarse → fine order is used everywhere (config lists, `levels=k` meaning "the 
 A query's input to level k's MLP is the 8 corner features of its voxel, each multiplied by the query's
 trilinear weight and concatenated (8·F numbers: the paper's z_j), which the paper found better than
 summing them; the level outputs are added, so finer levels learn what the coarser ones miss.
+
+Semantics (paper Sec. 3.B, last paragraph; Fig. 1), when `semantic_dim` > 0: every level gets a second,
+wider corner-feature table (`semantic_feature_dim` per corner) and its own semantic MLP, indexed by the same
+voxel/corner rows as the geometry. The paper grows the corner features and adds output channels; keeping
+the semantic part in separate tables and MLPs is the same model with the geometric block of the weights
+fixed to zero, and it buys two guarantees: the SDF path (`forward`, `sdf`, which tracking uses) reads no
+semantic parameter, and semantic gradients never reach a geometric one, so geometry and tracking are
+bit-identical with semantics on or off.
 """
 
 from __future__ import annotations
@@ -18,7 +26,7 @@ from torch import nn
 from nfslam.field.grid import SparseGrid
 
 if TYPE_CHECKING:
-    from nfslam.runconfig import FieldOptions
+    from nfslam.runconfig import FieldOptions, SemanticOptions
 
 CornerInputs = Literal["concat", "sum"]
 
@@ -69,6 +77,11 @@ class NeuralField(nn.Module):
         feature_std: float = 0.01,
         device: str | torch.device = "cpu",
         seed: int | None = 0,
+        semantic_dim: int = 0,
+        semantic_feature_dim: int = 8,
+        semantic_hidden_dim: int = 32,
+        semantic_classes: int = 0,
+        semantic_embedding: bool = False,
     ) -> None:
         super().__init__()
         if resolution <= 0 or levels < 1 or feature_dim < 1:
@@ -95,10 +108,63 @@ class NeuralField(nn.Module):
         self.features = nn.ParameterList(
             nn.Parameter(self._init_rows(0)) for _ in range(levels)
         )  # (capacity, F) per level; rows >= grid.num_corners are not used yet
+        self._init_semantics(
+            semantic_dim,
+            semantic_feature_dim,
+            semantic_hidden_dim,
+            semantic_classes,
+            hidden_layers,
+            seed,
+            semantic_embedding,
+        )
         self.to(self.device)
 
+    def _init_semantics(
+        self,
+        dim: int,
+        feature_dim: int,
+        hidden_dim: int,
+        classes: int,
+        hidden_layers: int,
+        seed: int | None,
+        embedding: bool,
+    ) -> None:
+        """Semantic tables and MLPs (see the module docstring). Created after every geometric parameter,
+        with their own generator, so that the geometric initialisation is the same with or without them."""
+        self.semantic_dim = int(dim)
+        self.semantic_feature_dim = int(feature_dim) if dim else 0
+        self.semantic_classes = int(classes) if dim else 0
+        self.semantic_features = nn.ParameterList()
+        self.semantic_decoders = nn.ModuleList()
+        self.semantic_codes: nn.Parameter | None = None  # (classes, dim) class embeddings, or None (one-hot)
+        if not dim:
+            return
+        if feature_dim < 1 or classes < 2:
+            raise ValueError("semantic_feature_dim must be >= 1 and semantic_classes >= 2")
+        if not embedding and dim != classes:
+            raise ValueError(f"a one-hot semantic head has one output per class ({classes}), not {dim}")
+        seed = 0 if seed is None else int(seed)
+        self._sem_gen = torch.Generator(device="cpu")
+        self._sem_gen.manual_seed(seed + 7_919)
+        in_dim = 8 * feature_dim if self.corner_inputs == "concat" else feature_dim
+        with torch.random.fork_rng(devices=[]):  # the global RNG stream stays as without semantics
+            torch.manual_seed(seed + 104_729)
+            self.semantic_decoders.extend(
+                Decoder(in_dim, hidden_dim, hidden_layers, dim) for _ in range(self.num_levels)
+            )
+            if embedding:  # a learned embedding: one code per class, the head regresses the code
+                codes = torch.randn((classes, dim)) / dim**0.5
+                self.semantic_codes = nn.Parameter(codes)
+        self.semantic_features.extend(nn.Parameter(self._init_semantic_rows(0)) for _ in range(self.num_levels))
+
+    @property
+    def has_semantics(self) -> bool:
+        return self.semantic_dim > 0
+
     @classmethod
-    def from_options(cls, options: FieldOptions, device: str | torch.device = "cpu") -> NeuralField:
+    def from_options(
+        cls, options: FieldOptions, device: str | torch.device = "cpu", semantics: SemanticOptions | None = None
+    ) -> NeuralField:
         return cls(
             resolution=options.resolution,
             levels=options.levels,
@@ -110,11 +176,16 @@ class NeuralField(nn.Module):
             feature_std=options.feature_std,
             device=device,
             seed=options.seed,
+            **({} if semantics is None or not semantics.enabled else semantics.field_kwargs()),
         )
 
     # -- allocation ----------------------------------------------------------------------------------------
     def _init_rows(self, n: int) -> torch.Tensor:
         rows = torch.randn((n, self.feature_dim), generator=self._gen) * self.feature_std
+        return rows.to(self.device)
+
+    def _init_semantic_rows(self, n: int) -> torch.Tensor:
+        rows = torch.randn((n, self.semantic_feature_dim), generator=self._sem_gen) * self.feature_std
         return rows.to(self.device)
 
     def allocate(self, points: torch.Tensor, dilation: int = 0, shape: str = "cube") -> list[int]:
@@ -139,6 +210,10 @@ class NeuralField(nn.Module):
         capacity = max(rows, 2 * old.shape[0], 4096)
         table = torch.cat((old.detach(), self._init_rows(capacity - old.shape[0])), dim=0)
         self.features[level] = nn.Parameter(table, requires_grad=old.requires_grad)
+        if self.has_semantics:
+            sem = self.semantic_features[level]
+            grown = torch.cat((sem.detach(), self._init_semantic_rows(capacity - sem.shape[0])), dim=0)
+            self.semantic_features[level] = nn.Parameter(grown, requires_grad=sem.requires_grad)
 
     # -- evaluation ----------------------------------------------------------------------------------------
     def lookup(self, points: torch.Tensor, level: int) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
@@ -156,6 +231,57 @@ class NeuralField(nn.Module):
     def decode(self, level: int, corner_features: torch.Tensor, weights: torch.Tensor) -> torch.Tensor:
         """Level `level`'s raw output (Q, 1 + extra) for gathered corner features and weights."""
         return self.decoders[level](self.corner_inputs_of(corner_features, weights))
+
+    def decode_semantic(self, level: int, corner_features: torch.Tensor, weights: torch.Tensor) -> torch.Tensor:
+        """Level `level`'s semantic output (Q, semantic_dim) for gathered semantic corner features."""
+        return self.semantic_decoders[level](self.corner_inputs_of(corner_features, weights))
+
+    def class_scores(self, head: torch.Tensor) -> torch.Tensor:
+        """(Q, classes) scores from the semantic head's output: the output itself for one-hot, its dot
+        product with every class code for an embedding (the code it is closest to in angle wins)."""
+        if self.semantic_codes is None:
+            return head
+        return head @ self.semantic_codes.t()
+
+    def semantic_head(self, points: torch.Tensor, levels: int | None = None) -> torch.Tensor:
+        """Summed semantic output (Q, semantic_dim) at `points`, levels added where allocated (as the SDF)."""
+        if not self.has_semantics:
+            raise ValueError("this field has no semantic head (semantics.enabled is off)")
+        n = self.active_levels(levels)
+        points = points.to(self.device, torch.float32)
+        out = points.new_zeros((points.shape[0], self.semantic_dim))
+        for k in range(n):
+            rows, weights, found = self.grids[k].lookup(points)
+            feats = self.semantic_features[k].index_select(0, rows.reshape(-1)).view(*rows.shape, -1)
+            out = out + self.decode_semantic(k, feats, weights) * found[:, None].to(out.dtype)
+        return out
+
+    @torch.no_grad()
+    def classify(self, points: torch.Tensor, batch: int = 262_144) -> torch.Tensor:
+        """(Q,) predicted training class at `points`, in batches; class 0 ("unlabeled", never a training
+        target) is never predicted."""
+        labels = torch.zeros(points.shape[0], dtype=torch.long, device=self.device)
+        for start in range(0, points.shape[0], batch):
+            scores = self.class_scores(self.semantic_head(points[start : start + batch]))
+            labels[start : start + batch] = scores[:, 1:].argmax(dim=1) + 1
+        return labels
+
+    def semantic_memory_bytes(self, used: bool = False) -> int:
+        """Bytes the semantic part adds: its feature tables (allocated capacity, or only the rows in use
+        with `used=True`), MLPs and class codes."""
+        if not self.has_semantics:
+            return 0
+        if used:
+            tables = sum(
+                g.num_corners * f.shape[1] * f.element_size()
+                for f, g in zip(self.semantic_features, self.grids, strict=True)
+            )
+        else:
+            tables = sum(f.numel() * f.element_size() for f in self.semantic_features)
+        nets = sum(p.numel() * p.element_size() for p in self.semantic_decoders.parameters())
+        if self.semantic_codes is not None:
+            nets += self.semantic_codes.numel() * self.semantic_codes.element_size()
+        return int(tables + nets)
 
     def active_levels(self, levels: int | None) -> int:
         n = self.num_levels if levels is None else int(levels)
@@ -218,11 +344,19 @@ class NeuralField(nn.Module):
 
     def map_state(self) -> dict:
         """Everything needed to rebuild the field (`load_map_state`): grids, used feature rows, MLPs."""
-        return {
+        state = {
             "grids": [g.state() for g in self.grids],
             "features": [f.detach()[: g.num_corners].clone() for f, g in zip(self.features, self.grids, strict=True)],
             "decoders": self.decoders.state_dict(),
         }
+        if self.has_semantics:
+            state["semantic_features"] = [
+                f.detach()[: g.num_corners].clone() for f, g in zip(self.semantic_features, self.grids, strict=True)
+            ]
+            state["semantic_decoders"] = self.semantic_decoders.state_dict()
+            if self.semantic_codes is not None:
+                state["semantic_codes"] = self.semantic_codes.detach().clone()
+        return state
 
     def load_map_state(self, state: dict) -> None:
         for k, grid in enumerate(self.grids):
@@ -231,4 +365,12 @@ class NeuralField(nn.Module):
             self._ensure_capacity(k, rows.shape[0])
             with torch.no_grad():
                 self.features[k][: rows.shape[0]] = rows
+                if self.has_semantics:
+                    sem = state["semantic_features"][k].to(self.device)
+                    self.semantic_features[k][: sem.shape[0]] = sem
         self.decoders.load_state_dict(state["decoders"])
+        if self.has_semantics:
+            self.semantic_decoders.load_state_dict(state["semantic_decoders"])
+            if self.semantic_codes is not None:
+                with torch.no_grad():
+                    self.semantic_codes.copy_(state["semantic_codes"].to(self.device))

@@ -17,6 +17,14 @@ One `Mapper.update(scan, pose)`:
 Forgetting (paper Sec. 3.B): far from the sensor, SHINE-Mapping's regulariser γ_k Σ Ω (w - w_prev)²
 with Ω the accumulated |∂L/∂w| of earlier frames and w_prev the features as the previous frame left them;
 γ_k is per level, larger for coarse ones. Close to the sensor, replay (see `replay`).
+
+Semantics (optional, `SemanticOptions`): the scan's labels ride along. Each down-sampled point takes its
+voxel's most frequent class, surface and behind samples take their point's class (free-space and replay
+samples none), and the field's semantic tables and MLPs are optimised in the same iterations on a batch
+of the labelled samples. They share no parameter with the geometry and draw from their own generator, so
+the geometric optimisation is bit-identical with semantics on or off. The forgetting regulariser is not
+applied to the semantic features (only touched rows change, as for the geometry, but a class is not
+worth protecting against a newer observation of the same place).
 """
 
 from __future__ import annotations
@@ -33,13 +41,16 @@ from nfslam.field import NeuralField
 from nfslam.geometry import transform_points, voxel_downsample, voxel_keys
 from nfslam.mapping.replay import ReplayBuffer
 from nfslam.mapping.sampler import (
+    BEHIND,
     KIND_NAMES,
     REPLAY,
+    SURFACE,
     NearestPoints,
     sample_rays,
     signed_targets,
 )
-from nfslam.runconfig import MappingOptions
+from nfslam.runconfig import MappingOptions, SemanticOptions
+from nfslam.semantics.training import IGNORE, sample_labels, semantic_loss, voxel_mode_labels
 
 
 @dataclass
@@ -52,6 +63,8 @@ class MapStats:
     replayed: int = 0  # replay points added this frame
     new_corners: list[int] = field(default_factory=list)
     loss: float = float("nan")  # map loss of the last iteration
+    labelled: int = 0  # samples with a class (semantics on)
+    semantic_loss: float = float("nan")  # semantic loss of the last iteration
     stage_ms: dict[str, float] = field(default_factory=dict)
 
     @property
@@ -88,9 +101,18 @@ class _LevelData:
 class Mapper:
     """Trains a `NeuralField` scan by scan with known poses."""
 
-    def __init__(self, field: NeuralField, options: MappingOptions, profile: bool = False) -> None:
+    def __init__(
+        self,
+        field: NeuralField,
+        options: MappingOptions,
+        profile: bool = False,
+        semantics: SemanticOptions | None = None,
+    ) -> None:
         self.field = field
         self.options = options
+        self.semantics = semantics if semantics is not None and semantics.enabled else None
+        if self.semantics is not None and not field.has_semantics:
+            raise ValueError("semantics.enabled needs a field built with a semantic head")
         self.device = field.device
         self.profile = profile
         n = field.num_levels
@@ -107,11 +129,19 @@ class Mapper:
         self._gen.manual_seed(options.seed)
         self._cpu_gen = torch.Generator()
         self._cpu_gen.manual_seed(options.seed + 1)
+        self._sem_gen = torch.Generator()  # semantic batches: the geometry's random stream stays untouched
+        self._sem_gen.manual_seed(options.seed + 2)
 
     # -- the per-frame step --------------------------------------------------------------------------------
-    def update(self, scan: np.ndarray | torch.Tensor, pose: np.ndarray | torch.Tensor) -> MapStats:
+    def update(
+        self,
+        scan: np.ndarray | torch.Tensor,
+        pose: np.ndarray | torch.Tensor,
+        labels: np.ndarray | torch.Tensor | None = None,
+    ) -> MapStats:
         """Train the field on `scan` (N, 3, LiDAR frame, already range-cropped) taken at `pose` (4×4
-        T_world_lidar). Returns sizes, the final loss and ms per stage."""
+        T_world_lidar); with semantics on, `labels` (N,) are the points' training classes (0..19).
+        Returns sizes, the final loss and ms per stage."""
         opt = self.options
         clock = _StageClock(self.device, self.profile)
         stats = MapStats()
@@ -122,6 +152,12 @@ class Mapper:
         hits = transform_points(pose_t, voxel_downsample(scan_t, opt.voxel_size).double()).float()
         cloud = transform_points(pose_t, voxel_downsample(scan_t, opt.target_voxel_size).double()).float()
         stats.points = int(hits.shape[0])
+        hit_labels = None
+        if self.semantics is not None and labels is not None:
+            labels_t = torch.as_tensor(np.asarray(labels), device=self.device)
+            if labels_t.shape[0] != scan_t.shape[0]:
+                raise ValueError(f"{labels_t.shape[0]} labels for {scan_t.shape[0]} points")
+            hit_labels = voxel_mode_labels(scan_t, labels_t, opt.voxel_size)
         clock.lap("downsample")
         if hits.shape[0] == 0:
             stats.stage_ms = dict(clock.ms)
@@ -133,6 +169,8 @@ class Mapper:
             keep = max(1, opt.max_samples // max(per_point, 1))
             pick = torch.randperm(hits.shape[0], generator=self._cpu_gen)[:keep].to(self.device)
             sampled = hits[pick]
+            if hit_labels is not None:
+                hit_labels = hit_labels[pick]
         rays = sample_rays(
             sampled,
             origin,
@@ -174,6 +212,15 @@ class Mapper:
         replay_target = replay_target[inside[n_rays:]]
         samples, kinds = samples[inside], kinds[inside]
         levels = self._lookup(samples, tuple(t[inside] for t in coarse))
+        semantic = None
+        if hit_labels is not None:
+            ray_labels = sample_labels(hit_labels, rays.kind, per_point, (SURFACE, BEHIND))[inside[:n_rays]]
+            n_replay = len(samples) - len(ray_labels)
+            all_labels = torch.cat((ray_labels, ray_labels.new_full((n_replay,), IGNORE)))
+            labelled = torch.nonzero(all_labels >= 0).squeeze(1)
+            stats.labelled = int(len(labelled))
+            if len(labelled):
+                semantic = (self._lookup(samples[labelled]), all_labels[labelled])
         clock.lap("lookup")
 
         plane = opt.target == "plane"
@@ -187,7 +234,7 @@ class Mapper:
         counts = torch.bincount(kinds.long(), minlength=len(KIND_NAMES)).tolist()
         stats.samples_by_kind = {name: int(c) for name, c in zip(KIND_NAMES, counts, strict=True)}
         if len(samples):
-            stats.loss = self._optimise(levels, target, clock)
+            stats.loss, stats.semantic_loss = self._optimise(levels, target, clock, semantic)
         self.frames += 1
 
         if opt.replay.enabled:
@@ -249,7 +296,15 @@ class Mapper:
             return F.binary_cross_entropy_with_logits(pred / scale, torch.sigmoid(target / scale))
         return F.mse_loss(pred, target)
 
-    def _optimise(self, levels: list[_LevelData], target: torch.Tensor, clock: _StageClock) -> float:
+    def _optimise(
+        self,
+        levels: list[_LevelData],
+        target: torch.Tensor,
+        clock: _StageClock,
+        semantic: tuple[list[_LevelData], torch.Tensor] | None = None,
+    ) -> tuple[float, float]:
+        """`iters` Adam steps on the frame-local rows (and, with `semantic` = (its labelled samples' level
+        data, their classes), on the semantic rows too); returns the last (SDF, semantic) losses."""
         opt, field_ = self.options, self.field
         n_levels = field_.num_levels
         train_decoders = not (opt.freeze_decoders_after and self.frames >= opt.freeze_decoders_after)
@@ -263,6 +318,7 @@ class Mapper:
         groups = [{"params": local, "lr": opt.lr_features}]
         if train_decoders:
             groups.append({"params": list(field_.decoders.parameters()), "lr": opt.lr_decoders})
+        sem = _SemanticBatch(self, semantic, train_decoders, groups) if semantic is not None else None
         adam = torch.optim.Adam(groups)
 
         n = target.shape[0]
@@ -285,7 +341,8 @@ class Mapper:
                 out = field_.decode(k, corner_features, lv.weights[idx])[:, 0]
                 pred = pred + out * lv.found[idx]
             loss = self._map_loss(pred, target[idx])
-            loss.backward()
+            total = loss if sem is None else loss + sem.loss(active)
+            total.backward()
             clock.lap("forward_backward")
             for k in range(active):
                 g = local[k].grad
@@ -309,8 +366,11 @@ class Mapper:
                     self.importance[k][lv.rows] += grad_sum[k] / active_iters[k]
         for p in field_.decoders.parameters():
             p.requires_grad_(True)
+        semantic_value = float("nan")
+        if sem is not None:
+            semantic_value = sem.finish()
         clock.lap("writeback")
-        return loss_value
+        return loss_value, semantic_value
 
     def _reconstruct_for_replay(self, hits: torch.Tensor, origin: torch.Tensor) -> None:
         """Project this scan's points onto the field's zero level set and keep the well-formed ones (inside
@@ -348,3 +408,66 @@ class Mapper:
         """Bytes of the mapper's own state (importance, anchors, replay buffer), besides the field's."""
         total = sum(t.numel() * t.element_size() for t in self.importance + self.anchor)  # allocated capacity
         return int(total + self.replay.memory_bytes())
+
+
+class _SemanticBatch:
+    """The semantic half of one frame's optimisation: frame-local semantic rows, batches of labelled
+    samples drawn from the mapper's own generator, the loss, and the write-back."""
+
+    def __init__(
+        self,
+        mapper: Mapper,
+        semantic: tuple[list[_LevelData], torch.Tensor],
+        train_decoders: bool,
+        groups: list[dict],
+    ) -> None:
+        self.mapper = mapper
+        self.field = mapper.field
+        self.levels, self.target = semantic
+        assert mapper.semantics is not None
+        self.options = mapper.semantics
+        self.local = [
+            self.field.semantic_features[k].detach()[lv.rows].clone().requires_grad_(True)
+            for k, lv in enumerate(self.levels)
+        ]
+        nets = list(self.field.semantic_decoders.parameters())
+        if self.field.semantic_codes is not None:
+            nets.append(self.field.semantic_codes)
+        self.nets = nets
+        for p in nets:
+            p.requires_grad_(train_decoders)
+        groups.append({"params": self.local, "lr": mapper.options.lr_features})
+        if train_decoders:
+            groups.append({"params": nets, "lr": mapper.options.lr_decoders})
+        n = self.target.shape[0]
+        size = self.options.batch_size or mapper.options.batch_size
+        self.batch = n if size <= 0 else min(size, n)
+        self.perm = torch.randperm(n, generator=mapper._sem_gen).to(mapper.device)
+        self.cursor = 0
+        self.value: torch.Tensor | None = None  # kept as a tensor: no device sync per iteration
+
+    def loss(self, active: int) -> torch.Tensor:
+        """The semantic loss of the next batch with the `active` coarsest levels (as the SDF's schedule)."""
+        n, batch = self.target.shape[0], self.batch
+        if self.cursor + batch > n:
+            self.perm = torch.randperm(n, generator=self.mapper._sem_gen).to(self.mapper.device)
+            self.cursor = 0
+        idx = self.perm[self.cursor : self.cursor + batch]
+        self.cursor += batch
+        head = self.target.new_zeros((batch, self.field.semantic_dim), dtype=torch.float32)
+        for k in range(active):
+            lv = self.levels[k]
+            feats = self.local[k].index_select(0, lv.local[idx].reshape(-1)).view(batch, 8, -1)
+            head = head + self.field.decode_semantic(k, feats, lv.weights[idx]) * lv.found[idx][:, None]
+        loss = semantic_loss(self.field, head, self.target[idx], self.options.loss)
+        self.value = loss.detach()
+        return loss
+
+    def finish(self) -> float:
+        """Write the optimised rows back; returns the last semantic loss."""
+        with torch.no_grad():
+            for k, lv in enumerate(self.levels):
+                self.field.semantic_features[k][lv.rows] = self.local[k].detach()
+        for p in self.nets:
+            p.requires_grad_(True)
+        return float("nan") if self.value is None else float(self.value)

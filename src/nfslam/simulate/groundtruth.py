@@ -24,15 +24,25 @@ def mesh_area(vertices: np.ndarray, triangles: np.ndarray) -> float:
 
 
 def sample_surface(
-    vertices: np.ndarray, triangles: np.ndarray, density: float, max_points: int, rng: np.random.Generator
+    vertices: np.ndarray,
+    triangles: np.ndarray,
+    density: float,
+    max_points: int,
+    rng: np.random.Generator,
+    faces: list[np.ndarray] | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Points uniform by area on the mesh (and their face normals): `density` per m², at most `max_points`."""
+    """Points uniform by area on the mesh (and their face normals): `density` per m², at most `max_points`.
+
+    With `faces` (an empty list) the triangle index of every point is appended to it, so callers can
+    carry per-triangle labels to the points; the random draws are the same either way."""
     a, b, c = (vertices[triangles[:, k]] for k in range(3))
     cross = np.cross(b - a, c - a)
     area2 = np.linalg.norm(cross, axis=1)
     total = 0.5 * float(area2.sum())
     n = int(min(max_points, round(total * density)))
     if n == 0 or total == 0.0:
+        if faces is not None:
+            faces.append(np.zeros(0, np.int64))
         return np.zeros((0, 3)), np.zeros((0, 3))
     cdf = np.cumsum(area2)
     face = np.minimum(np.searchsorted(cdf, rng.random(n) * cdf[-1], side="right"), len(triangles) - 1)
@@ -41,4 +51,6 @@ def sample_surface(
     u[flip], v[flip] = 1.0 - u[flip], 1.0 - v[flip]
     points = a[face] + u[:, None] * (b[face] - a[face]) + v[:, None] * (c[face] - a[face])
     normals = cross[face] / np.maximum(area2[face, None], 1e-12)
+    if faces is not None:
+        faces.append(face)
     return points, normals

@@ -118,11 +118,16 @@ def simulate(
         write_poses(stage / "poses" / f"{SEQUENCE}.txt", poses, tr)
         verts, tris = observed_mesh(scene, seen, np.linalg.inv(poses[0]))
         write_ply_mesh(seq / "gt_mesh.ply", verts, tris)
+        faces: list[np.ndarray] = []
         cloud, normals = sample_surface(
-            verts, tris, cfg.gt_cloud_density, cfg.gt_cloud_max_points, np.random.default_rng([cfg.seed, 2])
+            verts, tris, cfg.gt_cloud_density, cfg.gt_cloud_max_points, np.random.default_rng([cfg.seed, 2]), faces
         )
         write_ply_cloud(seq / "gt_cloud.ply", cloud, normals)
-        files += 6  # calib, times, poses, gt mesh, gt cloud, simulation.yaml
+        # The ground-truth cloud's labels (SemanticKITTI .label format, one per point, in PLY order): the
+        # class of the triangle each point was drawn on, exact ground truth for semantic evaluation.
+        tri_labels = scene.semantic[seen].astype(np.uint32) | (scene.instance[seen].astype(np.uint32) << 16)
+        tri_labels[faces[0]].astype("<u4").tofile(seq / "gt_cloud.label")
+        files += 7  # calib, times, poses, gt mesh, gt cloud and its labels, simulation.yaml
 
         summary = SimulationSummary(
             out=out,
@@ -155,6 +160,7 @@ def _write_manifest(
             "frame_pose_sweep_time": cfg.pose_sweep_time,
             "point_times": "sequences/00/point_times/*.bin float32 in [0,1), only with motion distortion",
             "labels": "uint32: SemanticKITTI semantic id in the low 16 bits, instance in the high 16 bits",
+            "gt_cloud_labels": "sequences/00/gt_cloud.label: one such label per gt_cloud.ply point, in order",
             "kitti_vertical_angle_correction": False,
         },
         "classes": {int(k): v for k, v in CLASS_NAMES.items()},
