@@ -71,6 +71,15 @@ def given_poses(sequence: Sequence, source: str | Path) -> np.ndarray:
     return sequence.from_gt_file_frame(poses)
 
 
+def check_semantic_input(config: RunConfig, sequence: Sequence) -> None:
+    """InputError when semantics are on but the sequence has no per-point labels to learn from."""
+    if config.semantics.enabled and not sequence.has_labels:
+        raise InputError(
+            Path(sequence.root),
+            f"--semantics: sequence {sequence.name} has no labels (no labels/*.label SemanticKITTI files)",
+        )
+
+
 class Pipeline:
     """SLAM (tracking in the field, then mapping) or, with given poses, mapping alone."""
 
@@ -90,11 +99,7 @@ class Pipeline:
             raise ValueError(f"{len(poses)} poses for {len(sequence)} scans")
         self.poses = None if poses is None else np.asarray(poses, dtype=np.float64)
         self.semantics = config.semantics.enabled
-        if self.semantics and not sequence.has_labels:
-            raise InputError(
-                Path(sequence.root),
-                f"--semantics: sequence {sequence.name} has no labels (no labels/*.label SemanticKITTI files)",
-            )
+        check_semantic_input(config, sequence)
         self.field = NeuralField.from_options(config.field, self.device, config.semantics)
         self.mapper = Mapper(self.field, config.mapping, profile=profile, semantics=config.semantics)
         self.odometry = None if poses is not None else FieldOdometry(self.field, config.tracking)

@@ -187,6 +187,10 @@ def eval_mesh(
             "ground-truth poses), by nearest-neighbour transfer.",
         ),
     ] = False,
+    semantic_plot: Annotated[
+        Path | None,
+        typer.Option("--semantic-plot", help="With --semantics: write a top view of the class-coloured mesh (PNG)."),
+    ] = None,
     semantic_max_dist: Annotated[
         float,
         typer.Option("--semantic-max-dist", help="Ground-truth points farther from the mesh are unmapped (m)."),
@@ -219,6 +223,7 @@ def eval_mesh(
     )
     options.check()
 
+    labelled_gt: dict[Path, Any] = {}  # run directory → its labelled ground truth, when already built
     # (prediction file, ground-truth file, run directory or None, label)
     jobs: list[tuple[Path, Path, Path | None, str]] = []
     for pred in preds:
@@ -233,11 +238,14 @@ def eval_mesh(
                 gt_file = gt
                 if gt_file is None:
                     seq = Run.load(run_dir).sequence()
-                    if seq.gt_map is None:
+                    if seq.gt_map is not None:
+                        gt_file = Path(seq.gt_map)
+                    elif semantics:  # KITTI: the labelled scans at ground-truth poses are the reference
+                        gt_file = _scan_ground_truth(run_dir, semantic_max_dist, labelled_gt)
+                    else:
                         raise InputError(
                             run_dir, f"the run's dataset ({seq.name} at {seq.root}) has no ground-truth map; pass --gt"
                         )
-                    gt_file = Path(seq.gt_map)
                 jobs.append((mesh, gt_file, run_dir, run_dir.name))
         else:
             if gt is None:
@@ -257,6 +265,10 @@ def eval_mesh(
                 raise InputError(pred_file, "--semantics evaluates run directories (their mesh_labels.npy)")
             if not (run_dir / MESH_LABELS).is_file():
                 raise InputError(run_dir / MESH_LABELS, "missing: the run was made without --semantics --mesh")
+        if semantic_plot is not None and len(jobs) != 1:
+            raise InputError(semantic_plot, f"--semantic-plot takes one run, {len(jobs)} were given")
+    elif semantic_plot is not None:
+        raise InputError(semantic_plot, "--semantic-plot needs --semantics")
     semantic_results = []
 
     gt_cache: dict[Path, object] = {}
@@ -280,20 +292,51 @@ def eval_mesh(
             write_errors(result, save_errors)
             err_console.print(f"wrote {save_errors}", highlight=False, soft_wrap=True)
         if sem_options is not None and run_dir is not None:
-            semantic_results.append((label, _semantic_eval(run_dir, pred_file, sem_options, save)))
+            semantic_results.append(
+                (label, _semantic_eval(run_dir, pred_file, sem_options, save, labelled_gt.get(run_dir)))
+            )
+            if semantic_plot is not None:
+                from nfslam.evaluation.semantic_metrics import read_labelled_mesh
+                from nfslam.evaluation.semantic_plot import plot_semantic_top_view
+
+                mesh_pts = read_labelled_mesh(pred_file, run_dir / MESH_LABELS)
+                title = f"{label}: predicted classes (mean IoU {semantic_results[-1][1].mean_iou:.1f} %)"
+                plot_semantic_top_view(mesh_pts.points, mesh_pts.classes, semantic_plot, title)
+                err_console.print(f"wrote {semantic_plot}", highlight=False, soft_wrap=True)
     render(rows, MESH_COLUMNS, style, console, title="Mesh quality")
     for label, sem in semantic_results:
         _render_semantics(label, sem, style)
 
 
-def _semantic_eval(run_dir: Path, mesh_file: Path, options: Any, save: bool) -> Any:
+SCAN_GT = "gt_scans.ply"
+
+
+def _scan_ground_truth(run_dir: Path, max_dist: float, cache: dict[Path, Any]) -> Path:
+    """For a dataset without a ground-truth map (KITTI): write the run's labelled scans, aggregated at the
+    ground-truth poses, as `gt_scans.ply` in the run directory, to be the geometric reference as well."""
+    import open3d as o3d
+
+    from nfslam.evaluation.semantic_metrics import SemanticEvalOptions, run_ground_truth
+    from nfslam.results import Run
+
+    labelled = run_ground_truth(Run.load(run_dir), SemanticEvalOptions(max_distance=max_dist))
+    cache[run_dir] = labelled
+    path = run_dir / SCAN_GT
+    cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(labelled.points))
+    if not o3d.io.write_point_cloud(str(path), cloud):
+        raise InputError(path, "Open3D could not write the aggregated ground-truth scans")
+    _note(f"{run_dir.name}: no ground-truth map; geometry is compared with the labelled scans ({path.name})")
+    return path
+
+
+def _semantic_eval(run_dir: Path, mesh_file: Path, options: Any, save: bool, gt: Any = None) -> Any:
     """Per-class IoU of one run's labelled mesh (into metrics.json as "semantics")."""
     from nfslam.evaluation.semantic_metrics import read_labelled_mesh, run_ground_truth, semantic_iou
     from nfslam.mesh import MESH_LABELS
     from nfslam.results import Run, write_metrics
 
     pred = read_labelled_mesh(mesh_file, run_dir / MESH_LABELS)
-    result = semantic_iou(pred, run_ground_truth(Run.load(run_dir), options), options)
+    result = semantic_iou(pred, gt if gt is not None else run_ground_truth(Run.load(run_dir), options), options)
     for note in result.notes:
         _note(f"{run_dir.name}: {note}")
     if save:

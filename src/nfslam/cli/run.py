@@ -145,7 +145,7 @@ def run(
     With no dataset given (no --root and no $NFSLAM_KITTI_ROOT), runs the built-in demo: the simulator's
     tiny preset (made once, in a cache folder), SLAM with the tiny preset, a mesh, and their evaluation.
     """
-    from nfslam.pipeline import FrameResult, given_poses, resolve_device
+    from nfslam.pipeline import FrameResult, check_semantic_input, given_poses, resolve_device
     from nfslam.results import run_dir_name
     from nfslam.runconfig import load_run_config
     from nfslam.runner import default_preset, run_pipeline
@@ -187,6 +187,7 @@ def run(
     )
     cfg = load_run_config(config or default_preset(sequence), overrides)
     resolve_device(cfg.device)  # a bad --device fails here, before the progress bar starts
+    check_semantic_input(cfg, sequence)
     if mesh_levels is not None and not 1 <= mesh_levels <= cfg.field.levels:
         raise InputError(None, f"--mesh-levels must be in 1..{cfg.field.levels}, not {mesh_levels}")
     start, stop = parse_frames(frames, len(sequence))
