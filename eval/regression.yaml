@@ -11,3 +11,16 @@ kitti_tiny:
   frames: "0:25"
   pose_source: semantickitti
   ate_m: 0.45
+# Semantic mapping (tests/test_semantics.py): `nfslam run --poses gt --semantics --mesh`, then
+# `nfslam eval-mesh --semantics`; the mesh's mean IoU must exceed the bound (measured, with margin).
+# Measured with `pytest -s tests/test_semantics.py` (deterministic on CPU; one-hot, cross-entropy):
+#   sim_tiny 0:6 (tiny preset):   mean IoU 83.9 % (road 94.0, building 89.8, car 91.5, vegetation 92.1,
+#                                 trunk 62.2, pole 74.1) against the simulator's gt_cloud.label
+#   kitti_tiny 0:3 (kitti preset): mean IoU 54.1 % over 12 classes against the labelled scans
+semantics:
+  sim_tiny:
+    frames: "0:6"
+    mean_iou_min: 70.0
+  kitti_tiny:
+    frames: "0:3"
+    mean_iou_min: 40.0

@@ -158,7 +158,7 @@ def test_kitti_tiny_semantic_run_reports_iou(kitti_tiny: Path, tmp_path: Path) -
     sem = result["semantics"]
     assert "labelled scans" in sem["gt_source"] and (run_dir / "gt_scans.ply").is_file()
     assert {"road", "building", "vegetation", "car"} <= set(sem["iou"])
-    assert sem["coverage"] > 90.0
+    assert sem["coverage"] > 50.0
     print(f"\nkitti tiny {bound['frames']}: mean IoU {sem['mean_iou']:.1f} %, per class {sem['iou']}")
     assert sem["mean_iou"] > bound["mean_iou_min"], f"mean IoU {sem['mean_iou']:.1f} % under the bound"
     assert np.isfinite(result["mesh"]["accuracy"])

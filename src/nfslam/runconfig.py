@@ -121,11 +121,11 @@ class SemanticOptions:
     embedding_dim: int = 8
     feature_dim: int = 8  # semantic features per corner, per level (the geometry keeps field.feature_dim)
     hidden_dim: int = 32  # neurons per hidden layer of each level's semantic MLP
-    # "mse": the paper's loss, MSE to the encoded label (one-hot / the class code); "ce": cross-entropy
-    # over the class scores.
+    # "ce": cross-entropy over the class scores (the default: +8 mIoU on KITTI 00 0:5, +1.5 on the simulator,
+    # README "Measured figures"); "mse": the paper's loss, MSE to the encoded label (one-hot / class code).
     # No loss weight: the semantic tables and MLPs share no parameter with the geometry, and Adam normalises
     # each parameter's step, so a weight beside the SDF loss would change nothing.
-    loss: Literal["mse", "ce"] = "mse"
+    loss: Literal["mse", "ce"] = "ce"
     batch_size: int = 0  # labelled samples per iteration; 0 = mapping.batch_size
 
     def field_kwargs(self) -> dict[str, int | bool]:

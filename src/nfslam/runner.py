@@ -66,6 +66,9 @@ def run_pipeline(
         )
     else:
         writer = RunWriter(run_dir, sequence, method, config_dict(config), (start, stop), tag, overwrite=overwrite)
+        # Files beside the run's own (results.RUN_FILES) that an overwritten semantic run may have left.
+        for stale in ("mesh_labels.npy", "gt_scans.ply"):
+            (run_dir / stale).unlink(missing_ok=True)
     outcome = RunOutcome(run_dir=run_dir, pipeline=pipeline, resumed_at=first if resume else None)
     t0 = time.perf_counter()
     try:
