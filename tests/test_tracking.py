@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -89,3 +90,58 @@ def test_degenerate_geometry_is_flagged() -> None:
     start = se3_exp(torch.tensor([0.0, 0.0, 1.7, 0.0, 0.0, 0.0], dtype=torch.float64))
     result = Tracker(FloorField(), TrackingOptions()).track(floor, start)
     assert result.flags == "degenerate"
+
+
+@pytest.fixture(scope="module")
+def trained_field(sim_tiny: Path):
+    """The `tiny` preset's field after mapping the simulated tiny sequence's first 6 scans with their
+    ground-truth poses; the last of them is the scan to track, its true pose known."""
+    from nfslam.datasets import open_sequence
+    from nfslam.pipeline import Pipeline
+    from nfslam.runconfig import load_run_config
+    from nfslam.tracking.odometry import FieldOdometry
+
+    config = load_run_config("tiny")
+    seq = open_sequence("kitti", sim_tiny, "00")
+    pipe = Pipeline(config, seq, seq.gt_poses)
+    k = 5
+    for i in range(k + 1):
+        pipe.step(i)
+    points = FieldOdometry(pipe.field, config.tracking).tracking_points(pipe.preprocess(seq[k].points), k)
+    return pipe.field, points, torch.as_tensor(seq.gt_poses[k])
+
+
+def random_perturbations(metres: float, degrees: float, count: int) -> list[torch.Tensor]:
+    """Twists of exactly `metres` and `degrees` in random directions (fixed seed)."""
+    g = torch.Generator().manual_seed(0)
+    out = []
+    for _ in range(count):
+        u = torch.randn(6, generator=g, dtype=torch.float64)
+        out.append(se3_exp(torch.cat((u[:3] / u[:3].norm() * metres, u[3:] / u[3:].norm() * math.radians(degrees)))))
+    return out
+
+
+# Measured on this field (tests' seeds): Gauss–Newton brings 0.5 m + 2° or 3° back to 3 mm / 0.04° in 8 of 8
+# directions (and 0.5 m + 5° in 3 of 4); the paper's gradient descent recovers 0.2 m + 1° to ≈ 1 cm but
+# not 0.5 m + 2° (most trials stall 20-60 cm off): the reason Gauss–Newton is the default.
+@pytest.mark.parametrize(
+    "optimizer,metres,degrees,tol_m,tol_deg",
+    [("gn", 0.5, 3.0, 0.02, 0.2), ("gd", 0.2, 1.0, 0.03, 0.2)],
+    ids=["gauss-newton-0.5m-3deg", "gradient-descent-0.2m-1deg"],
+)
+def test_recovers_perturbation_against_trained_field(
+    trained_field, optimizer: str, metres: float, degrees: float, tol_m: float, tol_deg: float
+) -> None:
+    from nfslam.runconfig import load_run_config
+
+    field, points, true = trained_field
+    # the paper's 20 + 20 + 40 schedule (a large error needs the coarse levels' iterations), no early stop
+    options = load_run_config(
+        "tiny", {"tracking": {"optimizer": optimizer, "schedule": [20, 20, 40], "converged_gain": 0.0}}
+    ).tracking
+    for delta in random_perturbations(metres, degrees, 4):
+        start = true @ delta
+        result = Tracker(field, options).track(points, start)
+        assert result.flags == ""
+        t_err, r_err = pose_error(result.pose, true)
+        assert t_err < tol_m and r_err < tol_deg, (optimizer, t_err, r_err)

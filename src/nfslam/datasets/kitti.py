@@ -105,7 +105,9 @@ class KittiSequence(Sequence):
             if missing:
                 raise InputError(missing[0], f"label file missing ({len(missing)} of {len(scans)} scans lack one)")
 
-        gt_map = next((p for p in (seq_dir / "gt_cloud.ply", seq_dir / "gt_mesh.ply") if p.is_file()), None)
+        # The exact mesh before the sampled cloud: at 50-100 points/m² a cloud alone adds its spacing (~5 cm)
+        # to the accuracy of a perfect reconstruction.
+        gt_map = next((p for p in (seq_dir / "gt_mesh.ply", seq_dir / "gt_cloud.ply") if p.is_file()), None)
         super().__init__(
             dataset="kitti",
             root=root,

@@ -181,8 +181,11 @@ class Tracker:
                     candidate = se3_exp(delta) @ pose
                     new_cost = self._robust_cost(points, candidate, levels, scale)
                     if new_cost <= cost:
+                        gain = cost - new_cost
                         pose, cost, lam = candidate, new_cost, max(lam / 3.0, 1e-7)
-                        if float(delta.abs().max()) < o.converged_step:
+                        # a stage ends when the step is tiny or no longer pays (the coarse levels' own
+                        # minimum is not the pose: creeping towards it is time better spent on finer ones)
+                        if float(delta.abs().max()) < o.converged_step or gain < o.converged_gain * cost:
                             break
                     else:
                         lam = min(lam * 4.0, 1e4)
