@@ -1,5 +1,5 @@
 # Two entry points for a fresh machine (root, nothing installed):
-#   make run   - install everything, then run the main job on the built-in default data
+#   make run   - install everything, then run the main job: the built-in SLAM demo (nfslam run, no dataset)
 #   make test  - install everything, then run the test suite
 VENV ?= .venv
 PYTHON ?= python3
@@ -18,7 +18,7 @@ $(STAMP): pyproject.toml
 	@touch $@
 
 run: install
-	$(BIN)/nfslam simulate .cache/sim-tiny --preset tiny --force
+	$(BIN)/nfslam run
 
 test: install
 	$(BIN)/pytest -q

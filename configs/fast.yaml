@@ -7,7 +7,7 @@ mapping:
   batch_size: 4096
   voxel_size: 0.3
   dilation_shape: cross
-  max_samples: 49152
+  max_samples: 40960
   target_voxel_size: 0.15
   surface_samples: 2
   free_samples: 1

@@ -7,6 +7,7 @@ field:
   resolution: 0.25
 mapping:
   iters: 30
+  max_samples: 49152
 tracking:
   optimizer: gn
   schedule: [2, 2, 12]

@@ -9,7 +9,8 @@ each preset and prints milliseconds per stage (mean over frames after a warm-up,
 since the CPU may be shared); `memory` maps many frames and prints the map's size and the process' peak
 resident memory; `quality` maps a simulated sequence with ground-truth poses, writes a run directory
 with the full mesh and the coarse-level-only mesh, and evaluates both against the simulator's ground truth
-with the code behind `nfslam eval-mesh` (the run's gt_cloud.ply, its default, and gt_mesh.ply).
+with the code behind `nfslam eval-mesh` (the run's gt_mesh.ply, its default, and gt_observed.ply: the
+sampled ground truth inside the 0.5 m voxels that LiDAR points hit, i.e. what the scans observed).
 """
 
 from __future__ import annotations
@@ -99,10 +100,20 @@ def memory(args: argparse.Namespace) -> None:
     n = min(args.frames, len(pipe.sequence))
     t0 = time.perf_counter()
     ms = []
+    growth = Table(title="growth: memory follows the mapped area (finest voxels), not the frame count")
+    for col in ("frames", "path m", "finest voxels", "field MiB", "mapper MiB", "peak RSS MiB", "ms/frame"):
+        growth.add_column(col, justify="right")
+    gt = pipe.sequence.gt_poses
     for i in range(n):
         ms.append(pipe.step(i).map_ms)
-        if (i + 1) % 50 == 0:
-            console.print(f"  {i + 1} frames, {np.mean(ms[-50:]):.0f} ms/frame", highlight=False)
+        if (i + 1) % args.every == 0 or i + 1 == n:
+            path = float(np.linalg.norm(np.diff(gt[: i + 1, :3, 3], axis=0), axis=1).sum())
+            growth.add_row(
+                str(i + 1), f"{path:.0f}", f"{pipe.field.num_voxels()[-1]:,}",
+                f"{pipe.field.memory_bytes() / 2**20:.1f}", f"{pipe.mapper.memory_bytes() / 2**20:.1f}",
+                f"{resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024:.0f}", f"{np.mean(ms[-args.every:]):.0f}",
+            )  # fmt: skip
+    console.print(growth)
     wall = time.perf_counter() - t0
     peak_rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024  # KiB → MiB on Linux
     table = Table(title=f"memory after {n} frames ({args.preset}, {args.root.name})")
@@ -151,7 +162,11 @@ def quality(args: argparse.Namespace) -> None:
         w.write_mesh(meshes["full"])
     write_mesh(meshes["coarse level only"], run_dir / "mesh_coarse.ply")
     console.print(f"mapped {stop - start} frames in {time.perf_counter() - t0:.0f} s ({np.mean(ms):.0f} ms/frame)")
-    gts = {"gt_cloud (eval-mesh default)": seq.gt_map, "gt_mesh": seq.root / "sequences" / seq.sequence / "gt_mesh.ply"}
+    seq_dir = seq.root / "sequences" / seq.sequence
+    gts = {"gt_mesh (seen triangles; eval-mesh default)": seq_dir / "gt_mesh.ply"}
+    if (seq_dir / "gt_observed.ply").is_file():
+        gts["gt_observed (within hit 0.5 m voxels)"] = seq_dir / "gt_observed.ply"
+
     table = Table(
         title=f"mesh quality: {seq.name} frames {start}:{stop}, {args.preset}, finest {res} m, mesh at {res} m"
     )
@@ -196,6 +211,7 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--root", type=Path, required=True)
     p.add_argument("--preset", default="fast")
     p.add_argument("--frames", type=int, default=400)
+    p.add_argument("--every", type=int, default=100, help="frames between rows of the growth table")
     p.add_argument("--threads", type=int, default=None)
     p.set_defaults(run=memory)
     p = sub.add_parser("quality", help="mesh quality against the simulator's ground truth")

@@ -54,3 +54,25 @@ def sample_surface(
     if faces is not None:
         faces.append(face)
     return points, normals
+
+
+# Edge of the voxels that define "observed" ground truth: about the scan-line spacing at 10-20 m.
+OBSERVED_VOXEL_M = 0.5
+
+
+def _keys(points: np.ndarray, voxel: float) -> np.ndarray:
+    c = np.floor(points / voxel).astype(np.int64) + (1 << 20)
+    return (c[:, 0] << 42) | (c[:, 1] << 21) | c[:, 2]
+
+
+def observed_voxel_keys(points: np.ndarray, pose: np.ndarray, voxel: float) -> np.ndarray:
+    """Sorted unique keys of the `voxel`-sized cells that `points` (sensor frame) fall in, after `pose`."""
+    world = points @ pose[:3, :3].T + pose[:3, 3]
+    return np.unique(_keys(world, voxel))
+
+
+def in_voxels(points: np.ndarray, keys: np.ndarray, voxel: float) -> np.ndarray:
+    """(N,) bool: whether each point lies in one of the cells `keys` (sorted, unique)."""
+    k = _keys(points, voxel)
+    pos = np.clip(np.searchsorted(keys, k), 0, max(len(keys) - 1, 0))
+    return (keys[pos] == k) if len(keys) else np.zeros(len(points), dtype=bool)

@@ -10,7 +10,14 @@ import numpy as np
 import yaml
 
 from nfslam.simulate.config import SimConfig
-from nfslam.simulate.groundtruth import mesh_area, observed_mesh, sample_surface
+from nfslam.simulate.groundtruth import (
+    OBSERVED_VOXEL_M,
+    in_voxels,
+    mesh_area,
+    observed_mesh,
+    observed_voxel_keys,
+    sample_surface,
+)
 from nfslam.simulate.lidar import LidarModel, cast_scan
 from nfslam.simulate.scene import CLASS_NAMES, build_scene
 from nfslam.simulate.trajectory import Route, Trajectory, build_route, frame_times
@@ -97,6 +104,8 @@ def simulate(
         (stage / "poses").mkdir()
 
         seen = np.zeros(len(scene.triangles), dtype=bool)
+        hit_voxels: list[np.ndarray] = []  # per scan: keys of the OBSERVED_VOXEL_M voxels its points hit
+        to_first = np.linalg.inv(poses[0])
         files = 0
         total_points = 0
         for k in range(len(tau)):
@@ -108,6 +117,7 @@ def simulate(
             scan = cast_scan(raycaster, scene, lidar, column_poses, cfg, np.random.default_rng([cfg.seed, 1, k]))
             files += write_scan(seq, k, scan, cfg.motion_distortion)
             seen[scan.triangles] = True
+            hit_voxels.append(observed_voxel_keys(scan.points, to_first @ poses[k], OBSERVED_VOXEL_M))
             total_points += len(scan.points)
             report("scans", k + 1, len(tau))
 
@@ -127,7 +137,12 @@ def simulate(
         # class of the triangle each point was drawn on, exact ground truth for semantic evaluation.
         tri_labels = scene.semantic[seen].astype(np.uint32) | (scene.instance[seen].astype(np.uint32) << 16)
         tri_labels[faces[0]].astype("<u4").tofile(seq / "gt_cloud.label")
-        files += 7  # calib, times, poses, gt mesh, gt cloud and its labels, simulation.yaml
+        # What the scans observed: the cloud's points inside a voxel that holds a LiDAR hit. A triangle hit by
+        # one ray is "seen" whole (up to max_edge_m across); the metres of it no ray reached are no
+        # reconstruction's to recover, so completeness "on what the scans observed" is measured against this.
+        inside = in_voxels(cloud, np.unique(np.concatenate(hit_voxels)), OBSERVED_VOXEL_M)
+        write_ply_cloud(seq / "gt_observed.ply", cloud[inside], normals[inside])
+        files += 8  # calib, times, poses, gt mesh, gt cloud and its labels, observed cloud, simulation.yaml
 
         summary = SimulationSummary(
             out=out,
