@@ -49,3 +49,23 @@ def sim_tiny(tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("sim") / "tiny"
     simulate(out, PRESETS["tiny"])
     return out
+
+
+def small_scene_mapping_options(**overrides):
+    """Mapping options for the tests' small ray-cast scenes (7 m scans, 0.1 m voxels), without replay:
+    one place for the values the field and mapping tests share."""
+    from nfslam.runconfig import MappingOptions, ReplayOptions
+
+    base = dict(
+        iters=30,
+        batch_size=4096,
+        voxel_size=0.1,
+        target_voxel_size=0.02,
+        surface_std=0.05,
+        free_range=(0.1, 0.8),
+        behind_range=(0.05, 0.2),
+        truncation=0.3,
+        replay=ReplayOptions(enabled=False),
+    )
+    base.update(overrides)
+    return MappingOptions(**base)

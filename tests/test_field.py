@@ -136,23 +136,12 @@ def _plane_and_sphere_scans() -> tuple[list[np.ndarray], list[np.ndarray], calla
 
 def test_field_fits_a_plane_and_a_sphere() -> None:
     from nfslam.mapping import Mapper
-    from nfslam.runconfig import MappingOptions, ReplayOptions
+    from tests.conftest import small_scene_mapping_options
 
     torch.manual_seed(0)
     scans, poses, true_sdf = _plane_and_sphere_scans()
     field = NeuralField(0.1, 3, corner_inputs="concat")
-    options = MappingOptions(
-        iters=40,
-        batch_size=2048,
-        voxel_size=0.1,
-        target_voxel_size=0.02,
-        surface_std=0.05,
-        free_range=(0.1, 0.8),
-        behind_range=(0.05, 0.2),
-        truncation=0.3,
-        reg_weights=[0.0],
-        replay=ReplayOptions(enabled=False),
-    )
+    options = small_scene_mapping_options(iters=40, batch_size=2048, reg_weights=[0.0])
     mapper = Mapper(field, options)
     for scan, pose in zip(scans, poses, strict=True):
         mapper.update(scan, pose)

@@ -12,6 +12,7 @@ from nfslam.mapping import Mapper, NearestPoints, ReplayBuffer, sample_rays, sig
 from nfslam.mapping.sampler import BEHIND, FREE, SURFACE
 from nfslam.mesh import extract_mesh
 from nfslam.runconfig import MappingOptions, ReplayOptions
+from tests.conftest import small_scene_mapping_options
 
 # Two copies of a small street (ground, a box, a sphere) 200 m apart: "street A" and "street B".
 STREET_B = 200.0
@@ -45,19 +46,7 @@ def _scan(scene: o3d.t.geometry.RaycastingScene, x: float) -> tuple[np.ndarray, 
 
 
 def _options(**kw) -> MappingOptions:
-    base = dict(
-        iters=30,
-        batch_size=4096,
-        voxel_size=0.1,
-        target_voxel_size=0.02,
-        surface_std=0.05,
-        free_range=(0.1, 0.8),
-        behind_range=(0.05, 0.2),
-        truncation=0.3,
-        replay=ReplayOptions(enabled=False),
-    )
-    base.update(kw)
-    return MappingOptions(**base)
+    return small_scene_mapping_options(**kw)
 
 
 def test_samples_lie_on_their_rays_with_the_right_sign() -> None:
