@@ -7,7 +7,9 @@ surfaces the sensor never saw (building backs, roofs, far-away ground).
 from __future__ import annotations
 
 import numpy as np
+import torch
 
+from nfslam.geometry.voxel import sorted_lookup, voxel_keys
 from nfslam.simulate.scene import Scene
 
 
@@ -60,19 +62,14 @@ def sample_surface(
 OBSERVED_VOXEL_M = 0.5
 
 
-def _keys(points: np.ndarray, voxel: float) -> np.ndarray:
-    c = np.floor(points / voxel).astype(np.int64) + (1 << 20)
-    return (c[:, 0] << 42) | (c[:, 1] << 21) | c[:, 2]
-
-
 def observed_voxel_keys(points: np.ndarray, pose: np.ndarray, voxel: float) -> np.ndarray:
-    """Sorted unique keys of the `voxel`-sized cells that `points` (sensor frame) fall in, after `pose`."""
+    """Sorted unique keys (the map's own `geometry.voxel` keys) of the `voxel`-sized cells that `points`
+    (sensor frame) fall in, after `pose`."""
     world = points @ pose[:3, :3].T + pose[:3, 3]
-    return np.unique(_keys(world, voxel))
+    return torch.unique(voxel_keys(torch.from_numpy(np.ascontiguousarray(world)), voxel)[0]).numpy()
 
 
 def in_voxels(points: np.ndarray, keys: np.ndarray, voxel: float) -> np.ndarray:
     """(N,) bool: whether each point lies in one of the cells `keys` (sorted, unique)."""
-    k = _keys(points, voxel)
-    pos = np.clip(np.searchsorted(keys, k), 0, max(len(keys) - 1, 0))
-    return (keys[pos] == k) if len(keys) else np.zeros(len(points), dtype=bool)
+    queries = voxel_keys(torch.from_numpy(np.ascontiguousarray(points)), voxel)[0]
+    return sorted_lookup(torch.from_numpy(keys), queries)[1].numpy()
