@@ -32,6 +32,7 @@ class TrackingOptions:
     max_step_rotation: float = 0.05  # rad; gn trust region per iteration
     converged_step: float = 1e-4  # stop a level early when the step is below this (m / rad)
     converged_gain: float = 0.003  # gn: ... or when a step lowers the robust cost by less than this fraction
+    max_refusals: int = 3  # gn: ... or when this many steps in a row raised the cost (damping grows each time)
     # failure checks: fall back to the prediction (and flag the frame) when any trips
     min_valid_ratio: float = 0.2  # fraction of points inside the allocated field
     max_correction: float = 2.0  # m; a correction larger than this from the prediction is a divergence

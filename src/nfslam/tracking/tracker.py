@@ -60,36 +60,34 @@ class Tracker:
         """[(levels active, iterations), ...]; a schedule longer than the field's levels ends at all levels."""
         return [(min(i + 1, num_levels), n) for i, n in enumerate(schedule) if n > 0]
 
-    def _residuals(self, points: torch.Tensor, pose: torch.Tensor, levels: int, need_grad: bool):
+    def _residuals(self, points: torch.Tensor, pose: torch.Tensor, levels: int):
         q = points @ pose[:3, :3].T.to(points.dtype) + pose[:3, 3].to(points.dtype)
-        if need_grad:
-            q = q.detach().requires_grad_(True)
         sdf, valid = self.field.sdf(q, levels=levels)
         return q, sdf, valid
 
-    def _residuals_and_gradient(self, points: torch.Tensor, pose: torch.Tensor, levels: int):
-        """Residuals and ∇sdf at the moved points: by autograd, or by central differences over
+    def _gradient(self, q: torch.Tensor, levels: int) -> tuple[torch.Tensor, torch.Tensor]:
+        """∇sdf (Q, 3) at world points `q` and where it is defined (Q,): by central differences over
         `gradient_step` metres, which sees the slope of a field whose value varies mostly from voxel to
-        voxel (the concatenated-corner MLPs learn such fields) where autograd sees a flat voxel inside."""
+        voxel (the concatenated-corner MLPs learn such fields) where autograd sees a flat voxel inside,
+        or by autograd."""
         o = self.options
         if o.gradient == "autograd":
-            q, sdf, valid = self._residuals(points, pose, levels, need_grad=True)
-            (grad,) = torch.autograd.grad(sdf.sum(), q)
-            return q.detach(), sdf.detach(), valid, grad
+            with torch.enable_grad():
+                q = q.detach().requires_grad_(True)
+                sdf, valid = self.field.sdf(q, levels=levels)
+                (grad,) = torch.autograd.grad(sdf.sum(), q)
+            return grad, valid
         with torch.no_grad():
-            q, sdf, valid = self._residuals(points, pose, levels, need_grad=False)
             h = o.gradient_step
             offsets = torch.eye(3, dtype=q.dtype, device=q.device) * h
             probe = torch.cat((q[None] + offsets[:, None], q[None] - offsets[:, None])).reshape(-1, 3)
             s, v = self.field.sdf(probe, levels=levels)
             s, v = s.reshape(2, 3, -1), v.reshape(2, 3, -1)
-            grad = ((s[0] - s[1]) / (2 * h)).T
-            valid = valid & v.all(dim=(0, 1))
-        return q, sdf, valid, grad
+            return ((s[0] - s[1]) / (2 * h)).T, v.all(dim=(0, 1))
 
     def _robust_mean(self, points: torch.Tensor, pose: torch.Tensor, levels: int) -> tuple[float, float]:
         with torch.no_grad():
-            _, sdf, valid = self._residuals(points, pose, levels, need_grad=False)
+            _, sdf, valid = self._residuals(points, pose, levels)
         o = self.options
         use = valid & (sdf.abs() < o.max_residual)
         if not use.any():
@@ -136,41 +134,46 @@ class Tracker:
     def _robust_cost(self, points: torch.Tensor, pose: torch.Tensor, levels: int, scale: float) -> float:
         """Mean bounded robust cost over ALL points: unmapped or far points cost the kernel's maximum (1),
         so costs of two poses are comparable even where their valid sets differ."""
+        return self._robust_cost_and_residuals(points, pose, levels, scale)[0]
+
+    def _robust_cost_and_residuals(
+        self, points: torch.Tensor, pose: torch.Tensor, levels: int, scale: float
+    ) -> tuple[float, tuple]:
+        """`_robust_cost` and the (q, sdf, valid) it was computed from."""
         o = self.options
         with torch.no_grad():
-            _, sdf, valid = self._residuals(points, pose, levels, need_grad=False)
+            q, sdf, valid = self._residuals(points, pose, levels)
         k2 = scale**2
         r2 = sdf.double() ** 2
         cost = torch.where(valid & (sdf.abs() < o.max_residual), r2 / (k2 + r2), torch.ones_like(r2))
-        return float(cost.mean())
+        return float(cost.mean()), (q, sdf, valid)
 
     def _gauss_newton(self, points: torch.Tensor, pose: torch.Tensor) -> tuple[torch.Tensor, int, str]:
         """Levenberg–Marquardt: a step that raises the robust cost is refused and the damping raised;
-        steps are clamped to a trust region so that one bad linearisation cannot throw the pose off the map."""
+        steps are clamped to a trust region so that one bad linearisation cannot throw the pose off the map.
+
+        What an iteration costs is field evaluations, so none is repeated: a refused step keeps the
+        linearisation (the pose did not move) and only re-solves with more damping, and `max_refusals`
+        refusals in a row end the stage; an accepted step's residuals are the next linearisation's. An
+        accepted step costs seven evaluations per point (the residual and six for the gradient), a refused
+        one a single evaluation. (Keeping the gradient over several accepted steps, in the world frame,
+        until the points had moved 5 cm saved a third of the tracking time but doubled the ATE on KITTI 00
+        0–24 and quadrupled it on the simulated tiny sequence: the gradient is re-taken at every step.)"""
         o = self.options
         iterations = 0
         for stage, (levels, n) in enumerate(self.schedule):
             lam = o.damping
             scale = self._stage_scale(stage)
-            cost = self._robust_cost(points, pose, levels, scale)
+            cost, centre = self._robust_cost_and_residuals(points, pose, levels, scale)
+            system, refusals = None, 0
             for _ in range(n):
                 iterations += 1
-                q, sdf, valid, grad = self._residuals_and_gradient(points, pose, levels)
+                if system is None:
+                    system = self._linearise(centre, self._gradient(centre[0], levels), scale)
+                    if isinstance(system, str):
+                        return pose, iterations, system
+                H, b, diag = system
                 with torch.no_grad():
-                    use = valid & (sdf.abs() < o.max_residual)
-                    if int(use.sum()) < 6:
-                        return pose, iterations, "few-valid"
-                    r = sdf[use].double()
-                    g = grad[use].double()
-                    qq = q[use].double()
-                    J = torch.cat((g, torch.cross(qq, g, dim=1)), dim=1)  # (M, 6)
-                    w = robust_weights(r, o.robust_kernel, scale)
-                    H = (J * w[:, None]).T @ J
-                    b = (J * w[:, None]).T @ r
-                    diag = torch.diagonal(H).clamp_min(1e-12)
-                    Hn = H / torch.sqrt(diag[:, None] * diag[None, :])
-                    if float(torch.linalg.eigvalsh(Hn)[0]) < o.min_hessian_eig:
-                        return pose, iterations, "degenerate"
                     delta = -torch.linalg.solve(H + lam * torch.diag(diag), b)
                     # trust region: at most max_step_translation metres and max_step_rotation radians
                     t_norm, r_norm = float(delta[:3].norm()), float(delta[3:].norm())
@@ -179,17 +182,44 @@ class Tracker:
                     )
                     delta = delta * shrink
                     candidate = se3_exp(delta) @ pose
-                    new_cost = self._robust_cost(points, candidate, levels, scale)
-                    if new_cost <= cost:
-                        gain = cost - new_cost
-                        pose, cost, lam = candidate, new_cost, max(lam / 3.0, 1e-7)
-                        # a stage ends when the step is tiny or no longer pays (the coarse levels' own
-                        # minimum is not the pose: creeping towards it is time better spent on finer ones)
-                        if float(delta.abs().max()) < o.converged_step or gain < o.converged_gain * cost:
-                            break
-                    else:
-                        lam = min(lam * 4.0, 1e4)
+                new_cost, evaluated = self._robust_cost_and_residuals(points, candidate, levels, scale)
+                if new_cost <= cost:
+                    gain = cost - new_cost
+                    pose, cost, centre, system, refusals = candidate, new_cost, evaluated, None, 0
+                    lam = max(lam / 3.0, 1e-7)
+                    # a stage ends when the step is tiny or no longer pays (the coarse levels' own
+                    # minimum is not the pose: creeping towards it is time better spent on finer ones)
+                    if float(delta.abs().max()) < o.converged_step or gain < o.converged_gain * cost:
+                        break
+                else:
+                    lam = min(lam * 4.0, 1e4)
+                    refusals += 1
+                    if refusals >= o.max_refusals:
+                        break
         return pose, iterations, ""
+
+    def _linearise(self, centre: tuple, gradient: tuple, scale: float):
+        """(H, b, diag) of the weighted Gauss–Newton system from the residuals `centre` = (q, sdf, valid)
+        and the field gradient `gradient` = (∇sdf, valid) there, or the failure flag."""
+        o = self.options
+        q, sdf, valid = centre
+        grad, grad_valid = gradient
+        with torch.no_grad():
+            use = valid & grad_valid & (sdf.abs() < o.max_residual)
+            if int(use.sum()) < 6:
+                return "few-valid"
+            r = sdf[use].double()
+            g = grad[use].double()
+            qq = q[use].double()
+            J = torch.cat((g, torch.cross(qq, g, dim=1)), dim=1)  # (M, 6)
+            w = robust_weights(r, o.robust_kernel, scale)
+            H = (J * w[:, None]).T @ J
+            b = (J * w[:, None]).T @ r
+            diag = torch.diagonal(H).clamp_min(1e-12)
+            Hn = H / torch.sqrt(diag[:, None] * diag[None, :])
+            if float(torch.linalg.eigvalsh(Hn)[0]) < o.min_hessian_eig:
+                return "degenerate"
+        return H, b, diag
 
     def _gradient_descent(self, points: torch.Tensor, pose: torch.Tensor) -> tuple[torch.Tensor, int, str]:
         o = self.options
