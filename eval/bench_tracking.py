@@ -1,0 +1,100 @@
+"""Tracking bias: where the field puts measured surfaces, and where it moves a correctly placed scan.
+
+    python eval/bench_tracking.py [--root SIM_TOWN] [--presets kitti tiny] [--mapped 40] [--tracked 10]
+                                  [--set '{"mapping": {"target": "plane"}}' ...]
+
+Maps frames 0:`mapped` of a sequence with ground-truth poses, then tracks each of the next `tracked` scans
+(every third one) starting *from its ground-truth pose*, against the field mapped so far (which has not
+seen it). An unbiased field and tracker leave such a scan where it is; the mean correction is the bias a
+SLAM run accumulates frame after frame (a vertical one, dz, is not cancelled by anything: the road is
+the only surface below the sensor). Also printed: the median field value at the mapped scans' own
+points at their own poses (0 for a field whose zero level set passes through the measurements).
+
+Each `--set` is a JSON config override run for every preset (and the presets as they are). The default
+root is the simulated town (`nfslam simulate /work/sim-town --preset town`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import numpy as np
+import torch
+from rich.console import Console
+from rich.table import Table
+
+from nfslam.datasets import open_sequence
+from nfslam.pipeline import Pipeline
+from nfslam.runconfig import load_run_config
+from nfslam.tracking import FieldOdometry
+
+console = Console()
+
+
+def _median_sdf(pipe: Pipeline, points: np.ndarray, pose: np.ndarray) -> float:
+    world = torch.as_tensor(points @ pose[:3, :3].T + pose[:3, 3], dtype=torch.float32)
+    with torch.no_grad():
+        sdf, valid = pipe.field.sdf(world)
+    near = sdf[valid & (sdf.abs() < 0.3)]
+    return float(near.median()) if near.numel() else float("nan")
+
+
+def bias(root: Path, preset: str, overrides: dict, mapped: int, tracked: int) -> dict[str, float]:
+    seq = open_sequence("kitti", root, "00")
+    cfg = load_run_config(preset, overrides)
+    pipe = Pipeline(cfg, seq, seq.gt_poses)
+    odometry = FieldOdometry(pipe.field, cfg.tracking)
+    for i in range(mapped):
+        pipe.step(i)
+    own = [
+        _median_sdf(pipe, pipe.preprocess(seq[i].points), np.asarray(seq.gt_poses[i]))
+        for i in range(mapped - 3, mapped)
+    ]
+    corrections, rotations = [], []
+    for i in range(mapped, mapped + tracked):
+        if (i - mapped) % 3 == 0:
+            gt = np.asarray(seq.gt_poses[i], dtype=np.float64)
+            points = odometry.tracking_points(pipe.preprocess(seq[i].points), i)
+            result = odometry.tracker.track(points, torch.as_tensor(gt))
+            delta = np.linalg.inv(gt) @ result.pose.numpy()  # the tracker's correction, sensor frame
+            corrections.append(delta[:3, 3])
+            R = delta[:3, :3]  # small rotation: R ≈ I + [w]×
+            rotations.append(np.degrees([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0]]) / 2)
+        pipe.step(i)
+    c, r = np.array(corrections), np.array(rotations)
+    return {
+        "own": float(np.mean(own)),
+        "dx": float(c[:, 0].mean()),
+        "dy": float(c[:, 1].mean()),
+        "dz": float(c[:, 2].mean()),
+        "dz_sd": float(c[:, 2].std()),
+        "roll": float(r[:, 0].mean()),
+        "pitch": float(r[:, 1].mean()),
+    }
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--root", type=Path, default=Path("/work/sim-town"))
+    parser.add_argument("--presets", nargs="+", default=["kitti", "tiny"])
+    parser.add_argument("--mapped", type=int, default=40)
+    parser.add_argument("--tracked", type=int, default=30)
+    parser.add_argument("--set", dest="sets", action="append", default=[], help="JSON config override")
+    args = parser.parse_args(argv)
+    table = Table(title=f"tracking from the true pose after {args.mapped} mapped frames ({args.root.name})")
+    for col in ("preset", "override", "field at own points mm", "dx mm", "dy mm", "dz mm (sd)", "roll °", "pitch °"):
+        table.add_column(col, justify="right")
+    for preset in args.presets:
+        for text in ["{}", *args.sets]:
+            b = bias(args.root, preset, json.loads(text), args.mapped, args.tracked)
+            table.add_row(
+                preset, text, f"{b['own'] * 1000:+.1f}", f"{b['dx'] * 1000:+.1f}", f"{b['dy'] * 1000:+.1f}",
+                f"{b['dz'] * 1000:+.1f} ({b['dz_sd'] * 1000:.1f})", f"{b['roll']:+.3f}", f"{b['pitch']:+.3f}",
+            )  # fmt: skip
+    console.print(table)
+
+
+if __name__ == "__main__":
+    main()
