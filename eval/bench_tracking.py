@@ -1,6 +1,6 @@
 """Tracking bias: where the field puts measured surfaces, and where it moves a correctly placed scan.
 
-    python eval/bench_tracking.py [--root SIM_TOWN] [--presets kitti tiny] [--mapped 40] [--tracked 10]
+    python eval/bench_tracking.py --root SIM_TOWN [--presets kitti tiny] [--mapped 40] [--tracked 10]
                                   [--set '{"mapping": {"target": "plane"}}' ...]
 
 Maps frames 0:`mapped` of a sequence with ground-truth poses, then tracks each of the next `tracked` scans
@@ -10,8 +10,8 @@ SLAM run accumulates frame after frame (a vertical one, dz, is not cancelled by 
 the only surface below the sensor). Also printed: the median field value at the mapped scans' own
 points at their own poses (0 for a field whose zero level set passes through the measurements).
 
-Each `--set` is a JSON config override run for every preset (and the presets as they are). The default
-root is the simulated town (`nfslam simulate /work/sim-town --preset town`).
+Each `--set` is a JSON config override run for every preset (and the presets as they are). SIM_TOWN is a
+simulated town (`nfslam simulate SIM_TOWN --preset town`); any sequence in the KITTI layout works.
 """
 
 from __future__ import annotations
@@ -77,7 +77,7 @@ def bias(root: Path, preset: str, overrides: dict, mapped: int, tracked: int) ->
 
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--root", type=Path, default=Path("/work/sim-town"))
+    parser.add_argument("--root", type=Path, required=True)
     parser.add_argument("--presets", nargs="+", default=["kitti", "tiny"])
     parser.add_argument("--mapped", type=int, default=40)
     parser.add_argument("--tracked", type=int, default=30)
