@@ -8,7 +8,8 @@ which widens the basin of convergence exactly as the paper observes.
 
 Two optimisers share the schedule, the residuals and the failure checks:
 - `gn`: Gauss–Newton / Levenberg–Marquardt; the Jacobian of point i w.r.t. a left se(3) increment
-  (ρ, ω) is `[g_i, q_i × g_i]` with `q_i = T p_i` and `g_i = ∇sdf(q_i)` from one autograd pass;
+  (ρ, ω) is `[g_i, q_i × g_i]` with `q_i = T p_i` and `g_i = ∇sdf(q_i)` by central differences
+  (`tracking.gradient: central`, the default) or one autograd pass;
 - `gd`: the paper's gradient descent (Adam) on the twist, through autograd.
 """
 
@@ -131,15 +132,10 @@ class Tracker:
         f = stage / (n - 1)
         return float(o.kernel_scale_coarse ** (1 - f) * o.kernel_scale**f)
 
-    def _robust_cost(self, points: torch.Tensor, pose: torch.Tensor, levels: int, scale: float) -> float:
+    def _robust_cost(self, points: torch.Tensor, pose: torch.Tensor, levels: int, scale: float) -> tuple[float, tuple]:
         """Mean bounded robust cost over ALL points: unmapped or far points cost the kernel's maximum (1),
-        so costs of two poses are comparable even where their valid sets differ."""
-        return self._robust_cost_and_residuals(points, pose, levels, scale)[0]
-
-    def _robust_cost_and_residuals(
-        self, points: torch.Tensor, pose: torch.Tensor, levels: int, scale: float
-    ) -> tuple[float, tuple]:
-        """`_robust_cost` and the (q, sdf, valid) it was computed from."""
+        so costs of two poses are comparable even where their valid sets differ; and the (q, sdf, valid)
+        it was computed from, which the next linearisation reuses."""
         o = self.options
         with torch.no_grad():
             q, sdf, valid = self._residuals(points, pose, levels)
@@ -164,7 +160,7 @@ class Tracker:
         for stage, (levels, n) in enumerate(self.schedule):
             lam = o.damping
             scale = self._stage_scale(stage)
-            cost, centre = self._robust_cost_and_residuals(points, pose, levels, scale)
+            cost, centre = self._robust_cost(points, pose, levels, scale)
             system, refusals = None, 0
             for _ in range(n):
                 iterations += 1
@@ -182,7 +178,7 @@ class Tracker:
                     )
                     delta = delta * shrink
                     candidate = se3_exp(delta) @ pose
-                new_cost, evaluated = self._robust_cost_and_residuals(points, candidate, levels, scale)
+                new_cost, evaluated = self._robust_cost(points, candidate, levels, scale)
                 if new_cost <= cost:
                     gain = cost - new_cost
                     pose, cost, centre, system, refusals = candidate, new_cost, evaluated, None, 0
