@@ -24,16 +24,9 @@ from rich.console import Console
 from rich.table import Table
 
 from nfslam.datasets import open_sequence
+from nfslam.geometry.nearest import nearest_neighbours
 
 NAMES = {10: "car", 40: "road", 48: "sidewalk", 50: "building", 70: "vegetation", 71: "trunk", 80: "pole"}
-
-
-def _nearest(reference: np.ndarray, queries: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Index of and distance to the nearest `reference` point of each query (Open3D's KD-tree)."""
-    nns = o3d.core.nns.NearestNeighborSearch(o3d.core.Tensor(reference.astype(np.float32)))
-    nns.knn_index()
-    idx, d2 = nns.knn_search(o3d.core.Tensor(queries.astype(np.float32)), 1)
-    return idx.numpy()[:, 0], np.sqrt(d2.numpy()[:, 0])
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -47,14 +40,14 @@ def main(argv: list[str] | None = None) -> None:
     cloud = np.asarray(o3d.io.read_point_cloud(str(seq_dir / "gt_cloud.ply")).points)
     labels = np.fromfile(seq_dir / "gt_cloud.label", dtype=np.uint32) & 0xFFFF
     observed = np.asarray(o3d.io.read_point_cloud(str(seq_dir / "gt_observed.ply")).points)
-    idx, d = _nearest(cloud, observed)  # gt_observed is a subset of gt_cloud: recover the classes
+    idx, d = nearest_neighbours(cloud, observed)  # gt_observed is a subset of gt_cloud: recover the classes
     points, labels = observed[d < 1e-4], labels[idx[d < 1e-4]]
     mesh = o3d.io.read_triangle_mesh(str(args.run / "mesh.ply"))
     scene = o3d.t.geometry.RaycastingScene()
     scene.add_triangles(o3d.t.geometry.TriangleMesh.from_legacy(mesh))
     dist = scene.compute_distance(o3d.core.Tensor(points.astype(np.float32))).numpy()
     positions = np.asarray(open_sequence("kitti", args.root, args.seq).gt_poses)[:, :3, 3]
-    _, seen_from = _nearest(positions, points)
+    _, seen_from = nearest_neighbours(positions, points)
     miss = dist > args.threshold
     total = max(int(miss.sum()), 1)
 

@@ -168,15 +168,12 @@ def semantic_iou(
     pred: LabelledPoints, gt: LabelledPoints, options: SemanticEvalOptions | None = None
 ) -> SemanticResult:
     """Steps 3–4 of the protocol on loaded points."""
-    import open3d as o3d
+    from nfslam.geometry.nearest import nearest_neighbours
 
     o = options or SemanticEvalOptions()
     if len(gt.points) == 0:
         raise InputError(Path(gt.source), "ground truth holds no labelled point")
-    nns = o3d.core.nns.NearestNeighborSearch(o3d.core.Tensor(np.ascontiguousarray(pred.points, np.float32)))
-    nns.knn_index()
-    idx, d2 = nns.knn_search(o3d.core.Tensor(np.ascontiguousarray(gt.points, np.float32)), 1)
-    idx, dist = idx.numpy()[:, 0].astype(np.int64), np.sqrt(d2.numpy()[:, 0])
+    idx, dist = nearest_neighbours(pred.points, gt.points)
     near = dist <= o.max_distance
     truth, guess = gt.classes[near], pred.classes[idx[near]]
     confusion = np.bincount(truth * NUM_CLASSES + guess, minlength=NUM_CLASSES**2).reshape(NUM_CLASSES, NUM_CLASSES)
