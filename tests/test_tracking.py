@@ -94,14 +94,15 @@ def test_degenerate_geometry_is_flagged() -> None:
 
 @pytest.fixture(scope="module")
 def trained_field(sim_tiny: Path):
-    """The `tiny` preset's field after mapping the simulated tiny sequence's first 6 scans with their
-    ground-truth poses; the last of them is the scan to track, its true pose known."""
+    """The `kitti` preset's field (the default for KITTI streets) after mapping the simulated tiny
+    sequence's first 6 scans with their ground-truth poses; the last of them is the scan to track, its true
+    pose known."""
     from nfslam.datasets import open_sequence
     from nfslam.pipeline import Pipeline
     from nfslam.runconfig import load_run_config
     from nfslam.tracking.odometry import FieldOdometry
 
-    config = load_run_config("tiny")
+    config = load_run_config("kitti")
     seq = open_sequence("kitti", sim_tiny, "00")
     pipe = Pipeline(config, seq, seq.gt_poses)
     k = 5
@@ -121,27 +122,33 @@ def random_perturbations(metres: float, degrees: float, count: int) -> list[torc
     return out
 
 
-# Measured on this field (tests' seeds): Gauss–Newton brings 0.5 m + 2° or 3° back to 3 mm / 0.04° in 8 of 8
-# directions (and 0.5 m + 5° in 3 of 4); the paper's gradient descent recovers 0.2 m + 1° to ≈ 1 cm but
-# not 0.5 m + 2° (most trials stall 20-60 cm off): the reason Gauss–Newton is the default.
+# 0.5 m + 5° in 8 random directions (seed 0), both optimisers with central-difference field gradients, a
+# schedule long enough for the coarse levels to pull the pose in and no early stop. Measured on this field:
+# Gauss–Newton brings 7 of 8 back to 1.1-1.6 cm / 0.03° (the 8th stops at 0.25 m / 1.8°); the paper's
+# gradient descent (Adam on the twist) 6 of 8 to 1.3-2.5 cm / ≤ 0.05°, one stalls at 0.77 m / 3.1° and
+# one starts with fewer than 20 % of its points in the map and is flagged "few-valid" (a fall-back, as
+# the SLAM loop handles it). Autograd gradients give gradient descent 6 of 8 here too (another direction
+# fails); on the `tiny` preset's narrower field they left it 20-60 cm off from 0.5 m + 2° in 7 of 8, where
+# central differences recover 7 of 8 to ≤ 1.5 cm. The `tiny` field itself is too thin for 5° (the coarse
+# levels see too few points): 5 of 8 with Gauss–Newton.
 @pytest.mark.parametrize(
-    "optimizer,metres,degrees,tol_m,tol_deg",
-    [("gn", 0.5, 3.0, 0.02, 0.2), ("gd", 0.2, 1.0, 0.03, 0.2)],
-    ids=["gauss-newton-0.5m-3deg", "gradient-descent-0.2m-1deg"],
+    "optimizer,tracking,required",
+    [
+        ("gn", {"schedule": [20, 20, 40], "converged_gain": 0.0}, 7),
+        ("gd", {"schedule": [40, 40, 40], "lr": 0.02, "lr_rotation": 0.003}, 6),
+    ],
+    ids=["gauss-newton", "gradient-descent"],
 )
-def test_recovers_perturbation_against_trained_field(
-    trained_field, optimizer: str, metres: float, degrees: float, tol_m: float, tol_deg: float
+def test_recovers_half_metre_five_degrees_against_trained_field(
+    trained_field, optimizer: str, tracking: dict, required: int
 ) -> None:
     from nfslam.runconfig import load_run_config
 
     field, points, true = trained_field
-    # the paper's 20 + 20 + 40 schedule (a large error needs the coarse levels' iterations), no early stop
-    options = load_run_config(
-        "tiny", {"tracking": {"optimizer": optimizer, "schedule": [20, 20, 40], "converged_gain": 0.0}}
-    ).tracking
-    for delta in random_perturbations(metres, degrees, 4):
-        start = true @ delta
-        result = Tracker(field, options).track(points, start)
-        assert result.flags == ""
-        t_err, r_err = pose_error(result.pose, true)
-        assert t_err < tol_m and r_err < tol_deg, (optimizer, t_err, r_err)
+    options = load_run_config("kitti", {"tracking": {"optimizer": optimizer, **tracking}}).tracking
+    errors = []
+    for delta in random_perturbations(0.5, 5.0, 8):
+        result = Tracker(field, options).track(points, true @ delta)
+        errors.append((*pose_error(result.pose, true), result.flags))
+    recovered = [e for e in errors if e[2] == "" and e[0] < 0.03 and e[1] < 0.1]
+    assert len(recovered) >= required, (optimizer, errors)

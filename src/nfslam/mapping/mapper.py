@@ -98,6 +98,26 @@ class _LevelData:
     found: torch.Tensor  # (S,) float mask: allocated at this level
 
 
+def _warm_up(device: torch.device) -> None:
+    """Pay the process' one-time costs of mapping when the mapper is built, not in the first frame.
+
+    The first `torch.optim.Adam` of a process imports torch's compiler stack (1.1–1.7 s on this machine)
+    and the first KD-tree imports Open3D (0.6–0.9 s): together 80 % of the first frame's mapping time on
+    KITTI, which then read as a 2.5 s frame in `timings.csv` and the fps. Cached after the first call.
+    """
+    global _WARM
+    if device.type in _WARM:
+        return
+    import open3d  # noqa: F401  (the nearest-neighbour targets' KD-tree)
+
+    probe = torch.zeros(1, device=device, requires_grad=True)
+    torch.optim.Adam([probe], fused=True)
+    _WARM.add(device.type)
+
+
+_WARM: set[str] = set()
+
+
 class Mapper:
     """Trains a `NeuralField` scan by scan with known poses."""
 
@@ -131,6 +151,7 @@ class Mapper:
         self._cpu_gen.manual_seed(options.seed + 1)
         self._sem_gen = torch.Generator()  # semantic batches: the geometry's random stream stays untouched
         self._sem_gen.manual_seed(options.seed + 2)
+        _warm_up(self.device)
 
     # -- the per-frame step --------------------------------------------------------------------------------
     def update(
@@ -319,28 +340,40 @@ class Mapper:
         if train_decoders:
             groups.append({"params": list(field_.decoders.parameters()), "lr": opt.lr_decoders})
         sem = _SemanticBatch(self, semantic, train_decoders, groups) if semantic is not None else None
-        adam = torch.optim.Adam(groups)
+        # Fused Adam: one kernel per parameter instead of ~10 elementwise passes over each frame-local
+        # table (2.4 → 0.4 ms per step on KITTI's ~170 k touched rows, 2 CPU cores); same update rule.
+        adam = torch.optim.Adam(groups, fused=True)
+        # The regulariser's gradient 2 γ_k Ω (w - w_prev), with its per-frame constant factor 2 γ_k Ω.
+        reg = [omega[k] * (2.0 * self.reg_weights[k]) if self.reg_weights[k] > 0 else None for k in range(n_levels)]
 
         n = target.shape[0]
         batch = n if opt.batch_size <= 0 else min(opt.batch_size, n)
-        perm = torch.randperm(n, generator=self._cpu_gen).to(self.device)
-        cursor = 0
+        cursor = n  # forces a fresh permutation at the first iteration
         loss_value = float("nan")
         clock.lap("setup")
         for it in range(opt.iters):
             if cursor + batch > n:
+                # One gather per pass over the samples, then every batch is a contiguous slice (a view):
+                # the same batches as indexing with perm[cursor:cursor + batch] at every iteration, at a
+                # fraction of the cost (advanced indexing of four arrays per level per iteration was
+                # ~15 % of a mapping step on the CPU).
                 perm = torch.randperm(n, generator=self._cpu_gen).to(self.device)
+                shuffled = [
+                    (lv.local.index_select(0, perm), lv.weights.index_select(0, perm), lv.found.index_select(0, perm))
+                    for lv in levels
+                ]
+                shuffled_target = target.index_select(0, perm)
                 cursor = 0
-            idx = perm[cursor : cursor + batch]
+            window = slice(cursor, cursor + batch)
             cursor += batch
             active = self._active_levels(it)
             pred = target.new_zeros(batch)
             for k in range(active):
-                lv = levels[k]
-                corner_features = local[k].index_select(0, lv.local[idx].reshape(-1)).view(batch, 8, -1)
-                out = field_.decode(k, corner_features, lv.weights[idx])[:, 0]
-                pred = pred + out * lv.found[idx]
-            loss = self._map_loss(pred, target[idx])
+                corners, weights, found = (t[window] for t in shuffled[k])
+                corner_features = local[k].index_select(0, corners.reshape(-1)).view(batch, 8, -1)
+                out = field_.decode(k, corner_features, weights)[:, 0]
+                pred = pred + out * found
+            loss = self._map_loss(pred, shuffled_target[window])
             total = loss if sem is None else loss + sem.loss(active)
             total.backward()
             clock.lap("forward_backward")
@@ -350,10 +383,10 @@ class Mapper:
                     continue
                 # Importance: magnitude of the gradient of the summed (not averaged) loss, so it does not
                 # depend on the batch size; the regulariser's gradient is added analytically.
-                grad_sum[k] += g.abs() * batch
+                grad_sum[k].add_(g.abs(), alpha=batch)
                 active_iters[k] += 1
-                if self.reg_weights[k] > 0:
-                    g.add_(omega[k] * (local[k].detach() - anchor[k]), alpha=2.0 * self.reg_weights[k])
+                if reg[k] is not None:
+                    g.addcmul_(reg[k], local[k].detach() - anchor[k])
             adam.step()
             adam.zero_grad(set_to_none=True)
             loss_value = float(loss.detach())

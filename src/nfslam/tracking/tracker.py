@@ -104,7 +104,11 @@ class Tracker:
         points = points.to(device, torch.float32)
         initial = initial.to(device, torch.float64)
         levels_all = self.schedule[-1][0] if self.schedule else self.field.num_levels
-        start_residual, start_valid = self._robust_mean(points, initial, levels_all)
+        start_residual, _ = self._robust_mean(points, initial, levels_all)
+        # Enough points must lie where the first stage looks (its coarse levels, whose voxels are larger
+        # and reach farther off the surfaces than the finest); the end result is checked at the finest.
+        first_levels = self.schedule[0][0] if self.schedule else levels_all
+        _, start_valid = self._robust_mean(points, initial, first_levels)
         if start_valid < o.min_valid_ratio:
             return TrackResult(initial, 0, start_valid, start_residual, start_residual, "few-valid")
         step = self._gauss_newton if o.optimizer == "gn" else self._gradient_descent
@@ -231,15 +235,36 @@ class Tracker:
             for _ in range(n):
                 iterations += 1
                 current = se3_exp(torch.cat((xt, xr))) @ base
-                q = points @ current[:3, :3].T.float() + current[:3, 3].float()
-                sdf, valid = self.field.sdf(q, levels=levels)
-                use = valid & (sdf.detach().abs() < o.max_residual)
-                if int(use.sum()) < 6:
-                    return (se3_exp(torch.cat((xt, xr))) @ base).detach(), iterations, "few-valid"
-                r = sdf[use]
-                w = robust_weights(r.detach(), o.robust_kernel, scale)
-                loss = (w * r * r).sum() / w.sum()
                 optimiser.zero_grad()
-                loss.backward()
+                if o.gradient == "central":
+                    flag = self._twist_gradient(points, current.detach(), levels, scale, xt, xr)
+                    if flag:
+                        return current.detach(), iterations, flag
+                else:
+                    q = points @ current[:3, :3].T.float() + current[:3, 3].float()
+                    sdf, valid = self.field.sdf(q, levels=levels)
+                    use = valid & (sdf.detach().abs() < o.max_residual)
+                    if int(use.sum()) < 6:
+                        return current.detach(), iterations, "few-valid"
+                    r = sdf[use]
+                    w = robust_weights(r.detach(), o.robust_kernel, scale)
+                    loss = (w * r * r).sum() / w.sum()
+                    loss.backward()
                 optimiser.step()
         return (se3_exp(torch.cat((xt, xr))) @ base).detach(), iterations, ""
+
+    def _twist_gradient(
+        self, points: torch.Tensor, pose: torch.Tensor, levels: int, scale: float, xt: torch.Tensor, xr: torch.Tensor
+    ) -> str:
+        """Set the gradient of the robust loss with respect to the twist (xt, xr) from the field gradient by
+        central differences (the Jacobian Gauss–Newton uses: Jᵀ W r), not through autograd, whose
+        within-voxel slope left gradient descent stalled 20-60 cm off from 0.5 m + 2°; Adam's step does
+        not depend on the gradient's scale, so the loss's normalisation is left out. Returns a failure
+        flag, or ""."""
+        _, centre = self._robust_cost(points, pose, levels, scale)
+        system = self._linearise(centre, self._gradient(centre[0], levels), scale)
+        if isinstance(system, str):
+            return system
+        b = system[1]
+        xt.grad, xr.grad = b[:3].clone(), b[3:].clone()
+        return ""
