@@ -17,3 +17,4 @@ mapping:
 tracking:                 # Gauss–Newton through the same coarse-to-fine schedule (see README "Tracking")
   optimizer: gn
   schedule: [2, 2, 12]
+  gradient: central       # the field gradient by central differences (the paper preset: autograd)

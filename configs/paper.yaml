@@ -33,3 +33,4 @@ mapping:
 tracking:                 # the paper's pose estimation: gradient descent, 80 iterations = 20 + 20 + 40
   optimizer: gd
   schedule: [20, 20, 40]
+  gradient: autograd      # through the network, as the paper (central differences: 7 evaluations a step)

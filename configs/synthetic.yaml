@@ -19,4 +19,5 @@ mapping:
 tracking:
   optimizer: gn
   schedule: [2, 2, 12]
+  gradient: central       # the field gradient by central differences (the paper preset: autograd)
   voxel_size: 0.4

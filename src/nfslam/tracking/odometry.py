@@ -62,9 +62,28 @@ class FieldOdometry:
             # No velocity yet: a vehicle may already be moving at speed, farther than the field's truncation
             # band reaches. Start also from a few forward/backward offsets (sensor x axis) and keep the best.
             guesses += [prediction @ _translation(dx) for dx in self.options.first_frame_offsets]
+            guesses = self._most_promising(pts, guesses, self.options.first_frame_tracked)
         results = [self.tracker.track(pts, torch.as_tensor(g)) for g in guesses]
         best = min(results, key=lambda r: (bool(r.flags), r.residual / max(r.valid_ratio, 1e-6)))
         return best.pose.cpu().numpy().astype(np.float64), best
+
+    def _most_promising(self, pts: torch.Tensor, guesses: list[np.ndarray], keep: int) -> list[np.ndarray]:
+        """The `keep` guesses whose starting residual per valid point is lowest (one field evaluation each).
+
+        The start does not pick the winner alone (the right guess ends with the most points in the map,
+        not always the lowest start), but on KITTI 00, the simulated tiny and town sequences the winner of
+        all five was among the best two at the start, and tracking two instead of five saves ~0.3 s once.
+        """
+        if keep <= 0 or keep >= len(guesses):
+            return guesses
+        score = []
+        for g in guesses:
+            residual, valid = self.tracker.robust_mean(
+                pts, torch.as_tensor(g, device=pts.device), self.tracker.levels_all
+            )
+            score.append(residual / max(valid, 1e-6))
+        order = sorted(range(len(guesses)), key=lambda i: score[i])
+        return [guesses[i] for i in sorted(order[:keep])]
 
     def accept(self, pose: np.ndarray) -> None:
         self.poses.append(np.asarray(pose, dtype=np.float64))

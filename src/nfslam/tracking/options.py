@@ -40,4 +40,5 @@ class TrackingOptions:
     min_hessian_eig: float = 1e-3  # gn: smallest eigenvalue of the normalised Hessian (degeneracy)
     # m along the sensor's x axis: extra starting guesses for the second scan, when no velocity is known
     first_frame_offsets: list[float] = field(default_factory=lambda: [0.5, 1.0, 1.5, -0.5])
+    first_frame_tracked: int = 2  # of those guesses and the prediction, track the best this many at the start (0: all)
     seed: int = 0

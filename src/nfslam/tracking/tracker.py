@@ -55,6 +55,7 @@ class Tracker:
         self.field = field
         self.options = options
         self.schedule = self._level_schedule(options.schedule, field.num_levels)
+        self.levels_all = self.schedule[-1][0] if self.schedule else field.num_levels  # the last stage's levels
 
     @staticmethod
     def _level_schedule(schedule: list[int], num_levels: int) -> list[tuple[int, int]]:
@@ -86,7 +87,7 @@ class Tracker:
             s, v = s.reshape(2, 3, -1), v.reshape(2, 3, -1)
             return ((s[0] - s[1]) / (2 * h)).T, v.all(dim=(0, 1))
 
-    def _robust_mean(self, points: torch.Tensor, pose: torch.Tensor, levels: int) -> tuple[float, float]:
+    def robust_mean(self, points: torch.Tensor, pose: torch.Tensor, levels: int) -> tuple[float, float]:
         with torch.no_grad():
             _, sdf, valid = self._residuals(points, pose, levels)
         o = self.options
@@ -103,17 +104,17 @@ class Tracker:
         device = getattr(self.field, "device", points.device)
         points = points.to(device, torch.float32)
         initial = initial.to(device, torch.float64)
-        levels_all = self.schedule[-1][0] if self.schedule else self.field.num_levels
-        start_residual, _ = self._robust_mean(points, initial, levels_all)
+        levels_all = self.levels_all
+        start_residual, _ = self.robust_mean(points, initial, levels_all)
         # Enough points must lie where the first stage looks (its coarse levels, whose voxels are larger
         # and reach farther off the surfaces than the finest); the end result is checked at the finest.
         first_levels = self.schedule[0][0] if self.schedule else levels_all
-        _, start_valid = self._robust_mean(points, initial, first_levels)
+        _, start_valid = self.robust_mean(points, initial, first_levels)
         if start_valid < o.min_valid_ratio:
             return TrackResult(initial, 0, start_valid, start_residual, start_residual, "few-valid")
         step = self._gauss_newton if o.optimizer == "gn" else self._gradient_descent
         pose, iterations, flags = step(points, initial)
-        residual, valid = self._robust_mean(points, pose, levels_all)
+        residual, valid = self.robust_mean(points, pose, levels_all)
         correction = float(torch.linalg.norm(pose[:3, 3] - initial[:3, 3]))
         if not flags:
             if valid < o.min_valid_ratio:
