@@ -12,16 +12,7 @@ from __future__ import annotations
 
 import torch
 
-from nfslam.geometry.voxel import (
-    BITS,
-    COORD_LIMIT,
-    OFFSET,
-    decode_keys,
-    encode_keys,
-    in_key_range,
-    merge_sorted,
-    sorted_lookup,
-)
+from nfslam.geometry.voxel import decode_keys, encode_keys, in_key_range, merge_sorted, sorted_lookup
 
 # Corner j of a voxel sits at offset ((j >> 2) & 1, (j >> 1) & 1, j & 1): slot order of the MLP input.
 CORNER_OFFSETS = torch.tensor([[(j >> 2) & 1, (j >> 1) & 1, j & 1] for j in range(8)], dtype=torch.long)
@@ -127,9 +118,8 @@ class SparseGrid:
         base = torch.floor(scaled)
         frac = scaled - base  # in [0, 1): the query's position inside its voxel
         coords = base.long()
-        in_range = (coords.abs() <= COORD_LIMIT).all(dim=0)
-        c = coords + OFFSET
-        keys = (c[0] << (2 * BITS)) | (c[1] << BITS) | c[2]  # encode_keys, on (3, Q)
+        in_range = in_key_range(coords, dim=0)
+        keys = encode_keys(coords, dim=0)
         if self.num_voxels == 0:
             rows = torch.zeros((points.shape[0], 8), dtype=torch.int32, device=points.device)
             found = torch.zeros(points.shape[0], dtype=torch.bool, device=points.device)

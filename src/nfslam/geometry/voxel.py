@@ -17,10 +17,11 @@ COORD_LIMIT = OFFSET - 2
 _MASK = (1 << BITS) - 1
 
 
-def encode_keys(coords: torch.Tensor) -> torch.Tensor:
-    """(..., 3) int64 integer coordinates → (...) int64 keys; order of keys = lexicographic (x, y, z)."""
-    c = coords.long() + OFFSET
-    return (c[..., 0] << (2 * BITS)) | (c[..., 1] << BITS) | c[..., 2]
+def encode_keys(coords: torch.Tensor, dim: int = -1) -> torch.Tensor:
+    """Integer coordinates with x, y, z along `dim` (size 3) → int64 keys; order of keys = lexicographic
+    (x, y, z). `dim=0` on (3, Q) coordinates reads contiguous rows (the voxel look-up's layout)."""
+    x, y, z = (coords.long() + OFFSET).unbind(dim)
+    return (x << (2 * BITS)) | (y << BITS) | z
 
 
 def decode_keys(keys: torch.Tensor) -> torch.Tensor:
@@ -31,9 +32,9 @@ def decode_keys(keys: torch.Tensor) -> torch.Tensor:
     return torch.stack((x, y, z), dim=-1) - OFFSET
 
 
-def in_key_range(coords: torch.Tensor) -> torch.Tensor:
-    """(...) bool: whether integer coordinates fit a key (points farther out are treated as unmapped)."""
-    return (coords.abs() <= COORD_LIMIT).all(dim=-1)
+def in_key_range(coords: torch.Tensor, dim: int = -1) -> torch.Tensor:
+    """Bool per coordinate triple (along `dim`): whether it fits a key (points farther out are unmapped)."""
+    return (coords.abs() <= COORD_LIMIT).all(dim=dim)
 
 
 def voxel_keys(points: torch.Tensor, size: float) -> tuple[torch.Tensor, torch.Tensor]:

@@ -98,6 +98,9 @@ class _LevelData:
     found: torch.Tensor  # (S,) float mask: allocated at this level
 
 
+_WARM: set[str] = set()  # device types whose one-time costs are paid
+
+
 def _warm_up(device: torch.device) -> None:
     """Pay the process' one-time costs of mapping when the mapper is built, not in the first frame.
 
@@ -105,7 +108,6 @@ def _warm_up(device: torch.device) -> None:
     and the first KD-tree imports Open3D (0.6–0.9 s): together 80 % of the first frame's mapping time on
     KITTI, which then read as a 2.5 s frame in `timings.csv` and the fps. Cached after the first call.
     """
-    global _WARM
     if device.type in _WARM:
         return
     import open3d  # noqa: F401  (the nearest-neighbour targets' KD-tree)
@@ -113,9 +115,6 @@ def _warm_up(device: torch.device) -> None:
     probe = torch.zeros(1, device=device, requires_grad=True)
     torch.optim.Adam([probe], fused=True)
     _WARM.add(device.type)
-
-
-_WARM: set[str] = set()
 
 
 class Mapper:

@@ -72,7 +72,7 @@ class FieldOdometry:
 
         The start does not pick the winner alone (the right guess ends with the most points in the map,
         not always the lowest start), but on KITTI 00, the simulated tiny and town sequences the winner of
-        all five was among the best two at the start, and tracking two instead of five saves ~0.3 s once.
+        all five was among the best two at the start; tracking two instead of five saves 0.4–0.8 s once.
         """
         if keep <= 0 or keep >= len(guesses):
             return guesses
