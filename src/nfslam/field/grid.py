@@ -118,15 +118,12 @@ class SparseGrid:
         base = torch.floor(scaled)
         frac = scaled - base  # in [0, 1): the query's position inside its voxel
         coords = base.long()
-        in_range = in_key_range(coords, dim=0)
-        keys = encode_keys(coords, dim=0)
-        if self.num_voxels == 0:
-            rows = torch.zeros((points.shape[0], 8), dtype=torch.int32, device=points.device)
-            found = torch.zeros(points.shape[0], dtype=torch.bool, device=points.device)
-        else:
-            pos = torch.searchsorted(self.keys, keys).clamp_(max=self.num_voxels - 1)
-            found = (self.keys.index_select(0, pos) == keys) & in_range
+        pos, found = sorted_lookup(self.keys, encode_keys(coords, dim=0))
+        found &= in_key_range(coords, dim=0)
+        if self.num_voxels:
             rows = self._corners.index_select(0, self.slots.index_select(0, pos))
+        else:
+            rows = torch.zeros((points.shape[0], 8), dtype=torch.int32, device=points.device)
         # Per axis: weight 1 - frac for the corner at 0, frac for the corner at +1; the outer product
         # over the axes gives the 8 weights in corner order (x major, z minor, as CORNER_OFFSETS).
         pair = torch.stack((1 - frac, frac), dim=1) * found.to(points.dtype)  # (3, 2, Q)

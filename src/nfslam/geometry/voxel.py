@@ -50,7 +50,7 @@ def sorted_lookup(sorted_keys: torch.Tensor, queries: torch.Tensor) -> tuple[tor
         zeros = torch.zeros_like(queries)
         return zeros, torch.zeros(queries.shape, dtype=torch.bool, device=queries.device)
     pos = torch.searchsorted(sorted_keys, queries).clamp_(max=sorted_keys.numel() - 1)
-    return pos, sorted_keys[pos] == queries
+    return pos, sorted_keys.index_select(0, pos.reshape(-1)).view(pos.shape) == queries
 
 
 def merge_sorted(
