@@ -10,7 +10,8 @@ Two optimisers share the schedule, the residuals and the failure checks:
 - `gn`: Gauss–Newton / Levenberg–Marquardt; the Jacobian of point i w.r.t. a left se(3) increment
   (ρ, ω) is `[g_i, q_i × g_i]` with `q_i = T p_i` and `g_i = ∇sdf(q_i)` by central differences
   (`tracking.gradient: central`, the default) or one autograd pass;
-- `gd`: the paper's gradient descent (Adam) on the twist, through autograd.
+- `gd`: the paper's gradient descent (Adam) on the twist, its gradient Jᵀ W r from the same Jacobian
+  (`central`) or through autograd (the `paper` preset, as the paper).
 """
 
 from __future__ import annotations
@@ -105,11 +106,12 @@ class Tracker:
         points = points.to(device, torch.float32)
         initial = initial.to(device, torch.float64)
         levels_all = self.levels_all
-        start_residual, _ = self.robust_mean(points, initial, levels_all)
+        start_residual, start_valid = self.robust_mean(points, initial, levels_all)
         # Enough points must lie where the first stage looks (its coarse levels, whose voxels are larger
         # and reach farther off the surfaces than the finest); the end result is checked at the finest.
         first_levels = self.schedule[0][0] if self.schedule else levels_all
-        _, start_valid = self.robust_mean(points, initial, first_levels)
+        if first_levels != levels_all:
+            _, start_valid = self.robust_mean(points, initial, first_levels)
         if start_valid < o.min_valid_ratio:
             return TrackResult(initial, 0, start_valid, start_residual, start_residual, "few-valid")
         step = self._gauss_newton if o.optimizer == "gn" else self._gradient_descent
@@ -262,7 +264,8 @@ class Tracker:
         within-voxel slope left gradient descent stalled 20-60 cm off from 0.5 m + 2°; Adam's step does
         not depend on the gradient's scale, so the loss's normalisation is left out. Returns a failure
         flag, or ""."""
-        _, centre = self._robust_cost(points, pose, levels, scale)
+        with torch.no_grad():
+            centre = self._residuals(points, pose, levels)
         system = self._linearise(centre, self._gradient(centre[0], levels), scale)
         if isinstance(system, str):
             return system
