@@ -1,7 +1,8 @@
 # CI regression bounds for `nfslam run` (SLAM, the `tiny` preset), set from measured values with a margin.
 # tests/test_regression.py runs the pipeline on each sequence, evaluates it with the harness and fails
 # when a figure exceeds its bound. Measured with `pytest -s tests/test_regression.py` (deterministic):
-#   sim_tiny:   ATE 0.0104 m (KISS-ICP: 0.079 m), mesh Chamfer-L1 0.131 m, F-score 43.5 % (vs gt_mesh.ply)
+#   sim_tiny:   ATE 0.0104 m (KISS-ICP: 0.079 m), mesh Chamfer-L1 0.131 m, F-score 44.8 % (vs gt_mesh.ply,
+#               sampled at 400 points per m²: at 2500 the evaluation took 230 s of the suite for 0.123 m)
 #   kitti_tiny: ATE 0.0223 m against the SemanticKITTI poses (KISS-ICP: 0.031 m, ICP: 0.132 m)
 # Bounds are about twice the measured figure: other CPUs and library builds round differently.
 sim_tiny:

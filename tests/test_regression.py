@@ -28,7 +28,7 @@ def test_slam_on_simulated_tiny(sim_tiny: Path, tmp_path: Path) -> None:
     ate = evaluate_pair(pair_from_run(run)).ate["rmse"]
     print(f"sim tiny: ATE {ate:.4f} m, fps {run.fps():.2f}")
     assert ate < bound["ate_m"], f"ATE {ate:.3f} m over the bound {bound['ate_m']} m"
-    mesh = evaluate_mesh(run.run_dir / "mesh.ply", run.sequence().gt_map, MeshEvalOptions(sample_density=2500.0))
+    mesh = evaluate_mesh(run.run_dir / "mesh.ply", run.sequence().gt_map, MeshEvalOptions(sample_density=400.0))
     print(f"sim tiny mesh: C-L1 {mesh.chamfer_l1:.4f} m, F {mesh.fscore:.1f} %")
     assert mesh.chamfer_l1 < bound["chamfer_l1_m"], f"Chamfer-L1 {mesh.chamfer_l1:.3f} m"
 

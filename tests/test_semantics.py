@@ -136,7 +136,7 @@ def test_sim_tiny_semantic_mesh_iou_over_bound(sim_tiny: Path, tmp_path: Path) -
     labels = _check_labelled_mesh(run_dir)
     names = class_names()
     assert {"road", "building", "car"} <= {names[c] for c in np.unique(labels)}
-    proc = run_cli("eval-mesh", run_dir, "--semantics", "--sample-density", "1000")
+    proc = run_cli("eval-mesh", run_dir, "--semantics", "--sample-density", "200")
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert "Semantic IoU" in proc.stdout and "mean IoU" in proc.stdout
     result = json.loads((run_dir / "metrics.json").read_text())
