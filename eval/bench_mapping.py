@@ -132,7 +132,7 @@ def memory(args: argparse.Namespace) -> None:
 
 def quality(args: argparse.Namespace) -> None:
     from nfslam.evaluation.mesh_metrics import MeshEvalOptions, evaluate_mesh
-    from nfslam.mesh import extract_mesh, write_mesh
+    from nfslam.mesh import write_mesh
     from nfslam.results import RunWriter, run_dir_name
 
     overrides: dict = {}
@@ -155,10 +155,8 @@ def quality(args: argparse.Namespace) -> None:
             if (i + 1 - start) % 50 == 0:
                 console.print(f"  {i + 1 - start} frames, {np.mean(ms[-50:]):.0f} ms/frame", highlight=False)
         res = pipe.field.resolution
-        meshes = {
-            "full": extract_mesh(pipe.field, res),
-            "coarse level only": extract_mesh(pipe.field, res, levels=1),
-        }
+        # The preset's `mesh` section (mask level, growth) applies, as in `nfslam run --mesh`.
+        meshes = {"full": pipe.mesh(res), "coarse level only": pipe.mesh(res, levels=1)}
         w.write_mesh(meshes["full"])
     write_mesh(meshes["coarse level only"], run_dir / "mesh_coarse.ply")
     console.print(f"mapped {stop - start} frames in {time.perf_counter() - t0:.0f} s ({np.mean(ms):.0f} ms/frame)")

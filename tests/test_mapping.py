@@ -65,6 +65,32 @@ def test_samples_lie_on_their_rays_with_the_right_sign() -> None:
     assert (kind == SURFACE).sum() == 8
 
 
+def test_normal_samples_leave_the_surface_along_its_normal_on_both_sides() -> None:
+    # A road seen at 3° from 20 m: ray samples 0.3 m past the hit stay within 2 cm of the road.
+    hits = torch.tensor([[20.0, 0.0, -1.05], [20.0, 3.0, -1.05]])
+    origin = torch.zeros(3)
+    g = np.stack(np.meshgrid(np.arange(15, 25, 0.05), np.arange(-5, 5, 0.05)), -1).reshape(-1, 2)
+    road = np.concatenate([g, np.full((len(g), 1), -1.05)], 1).astype(np.float32)
+    nearest = NearestPoints(road, normals_k=12, disc_radius=0.5)
+    normals = torch.from_numpy(nearest.normals_at(hits.numpy(), origin.numpy()))
+    assert torch.allclose(normals, torch.tensor([[0.0, 0.0, 1.0]] * 2), atol=1e-4)  # turned to the sensor
+    s = sample_rays(
+        hits, origin, 1, 0.05, 0, (0.1, 1.0), 1, (0.05, 0.3), torch.Generator().manual_seed(0), normals, 40, (0.05, 0.3)
+    )
+    per_hit = s.points.view(2, 42, 3)
+    along = per_hit[:, 2:]
+    height = along[..., 2] + 1.05
+    assert torch.allclose(along[..., :2], hits[:, None, :2].expand(-1, 40, -1))  # straight up or down
+    assert ((height.abs() >= 0.05 - 1e-5) & (height.abs() <= 0.3 + 1e-5)).all()
+    assert (height > 0).any() and (height < 0).any()
+    sign, kind = s.sign.view(2, 42)[:, 2:], s.kind.view(2, 42)[:, 2:]
+    assert torch.equal(sign, torch.where(height > 0, 1.0, -1.0))
+    assert torch.equal(kind, torch.where(height > 0, FREE, BEHIND).to(torch.uint8))
+    assert (per_hit[:, 1, 2] + 1.05).abs().max() < 0.02  # the ray's behind sample hardly leaves the road
+    target = signed_targets(s.points, s.sign, nearest, 0.3).view(2, 42)[:, 2:]
+    assert torch.allclose(target, height, atol=1e-3)
+
+
 def test_targets_are_truncated_signed_distances_to_the_measured_points() -> None:
     g = np.stack(np.meshgrid(np.arange(-2, 2, 0.02), np.arange(-2, 2, 0.02)), -1).reshape(-1, 2)
     cloud = np.concatenate([g, np.zeros((len(g), 1))], 1).astype(np.float32)  # dense plane z = 0
@@ -196,3 +222,9 @@ def test_mesh_of_a_fitted_street(world) -> None:
     assert len(coarse.triangles) > 0
     coloured = extract_mesh(field, block=16, color_by_level=True)
     assert coloured.has_vertex_colors() and len(coloured.vertex_colors) == len(coloured.vertices)
+    # A grown mask adds surface next to the observed strips and keeps all of the observed one.
+    grown = extract_mesh(field, block=16, grow=1)
+    assert grown.get_surface_area() > 1.02 * mesh.get_surface_area()
+    gscene = o3d.t.geometry.RaycastingScene()
+    gscene.add_triangles(o3d.t.geometry.TriangleMesh.from_legacy(grown))
+    assert np.quantile(gscene.compute_distance(o3d.core.Tensor(verts)).numpy(), 0.99) < 1e-4

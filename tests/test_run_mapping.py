@@ -91,6 +91,15 @@ def test_bad_input_is_one_line_and_exit_2(sim: Path, tmp_path: Path, args: tuple
     assert not any(tmp_path.glob("sim-*"))  # nothing half-written
 
 
+def test_a_negative_mesh_growth_is_refused_naming_the_config(sim: Path, tmp_path: Path) -> None:
+    bad = tmp_path / "grow.yaml"
+    bad.write_text("base: tiny\nmesh: {grow: -1}\n")
+    done = run_cli("run", "--root", sim, "--poses", "gt", "--config", bad, "--output", tmp_path, cwd=tmp_path)
+    assert done.returncode == 2, done.stderr
+    assert "grow.yaml" in done.stderr and "mesh.grow must be >= 0" in done.stderr
+    assert len(done.stderr.strip().splitlines()) == 1 and not any(tmp_path.glob("sim-*"))
+
+
 def test_pose_file_with_the_wrong_count_is_refused(sim: Path, tmp_path: Path) -> None:
     bad = tmp_path / "short.txt"
     np.savetxt(bad, np.tile(np.eye(4)[:3].reshape(1, 12), (FRAMES - 1, 1)))

@@ -48,7 +48,10 @@ def from_dict(cls: type[T], data: dict[str, Any], source: Path | str | None = No
     kwargs = {}
     for key, value in data.items():
         kwargs[key] = _convert(hints[key], value, source, f"{prefix}{key}")
-    return cls(**kwargs)
+    try:
+        return cls(**kwargs)
+    except ValueError as exc:  # a dataclass' own range check (`__post_init__`)
+        raise InputError(source, f"config '{prefix.rstrip('.') or 'config'}': {exc}") from None
 
 
 def _convert(hint: Any, value: Any, source: Path | str | None, key: str) -> Any:

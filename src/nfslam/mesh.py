@@ -28,7 +28,7 @@ import torch
 from skimage import measure
 
 from nfslam.field import NeuralField
-from nfslam.geometry.voxel import decode_keys, encode_keys
+from nfslam.geometry.voxel import decode_keys, encode_keys, in_key_range, sorted_lookup
 
 
 def _blocks(field: NeuralField, block_m: float, level: int, allocated: bool) -> torch.Tensor:
@@ -57,6 +57,7 @@ def extract_mesh(
     color_by_level: bool = False,
     mask_level: int = -1,
     mask: str = "observed",
+    grow: int = 0,
 ) -> o3d.geometry.TriangleMesh:
     """The zero level set of `field` (with the `levels` coarsest levels; None: all) as a triangle mesh,
     sampled every `resolution` metres (default: the finest level's edge).
@@ -65,6 +66,9 @@ def extract_mesh(
     (`mask="observed"`), or anywhere it is allocated (`mask="allocated"`: the observed voxels and their
     dilation band). The finest level gives the most faithful surface; a coarser level or the allocated
     band fills gaps between sparse far scan lines, where the surface is interpolated rather than measured.
+    `grow` > 0 widens the observed mask by that many voxels of level `mask_level` in every direction
+    (the cube around each observed voxel): far scan lines leave strips one voxel wide, and the surface
+    between neighbouring strips is trustworthy only where the field was trained on both sides of it.
     """
     if mask not in ("observed", "allocated"):
         raise ValueError(f"mask must be 'observed' or 'allocated', not {mask!r}")
@@ -73,9 +77,13 @@ def extract_mesh(
         raise ValueError("mesh resolution must be > 0")
     if not -field.num_levels <= mask_level < field.num_levels:
         raise ValueError(f"mask_level must be a level index in 0..{field.num_levels - 1} (or negative)")
+    if grow < 0:
+        raise ValueError("mask growth must be >= 0 voxels")
     level = mask_level % field.num_levels
+    grid = field.grids[level]
     block = max(int(block), math.ceil(field.voxel_sizes[level] / res))
-    blocks = _blocks(field, block * res, level, mask == "allocated").to(field.device)
+    blocks = _blocks(field, block * res, level, mask == "allocated" or grow > 0).to(field.device)
+    grown = _grown_keys(grid.observed if grid.observed.numel() else grid.keys, grow) if grow else None
     n = block + 1
     ijk = torch.stack(torch.meshgrid(*(torch.arange(n, device=field.device),) * 3, indexing="ij"), dim=-1).reshape(
         -1, 3
@@ -94,8 +102,13 @@ def extract_mesh(
         if valid.any():
             sdf[valid] = field.sdf_batched(points[valid], levels)
         centres = ((group[:, None, :] * block + cell_ijk[None]).reshape(-1, 3).double() + 0.5) * res
-        grid = field.grids[level]
-        observed = grid.observed_contains(centres.float()) if mask == "observed" else grid.contains(centres.float())
+        if grown is not None:
+            coords = torch.floor(centres / grid.voxel_size).long()
+            observed = sorted_lookup(grown, encode_keys(coords))[1] & in_key_range(coords)
+        elif mask == "observed":
+            observed = grid.observed_contains(centres.float())
+        else:
+            observed = grid.contains(centres.float())
         sdf_np = sdf.view(-1, n, n, n).cpu().numpy().astype(np.float64)
         valid_np = valid.view(-1, n, n, n).cpu().numpy()
         observed_np = observed.view(-1, block, block, block).cpu().numpy()
@@ -107,6 +120,20 @@ def extract_mesh(
                 faces.append(tris + count)
                 count += len(verts)
     return _assemble(field, vertices, faces, res, color_by_level)
+
+
+def _grown_keys(keys: torch.Tensor, grow: int) -> torch.Tensor:
+    """Sorted keys of the voxels within `grow` voxels (cube) of `keys`, built once per mesh; chunked so
+    that the (2g+1)³ shifted copies never all sit in memory at once."""
+    r = torch.arange(-grow, grow + 1, device=keys.device)
+    shifts = torch.stack(torch.meshgrid(r, r, r, indexing="ij"), dim=-1).reshape(-1, 3)
+    out = keys
+    chunk = max(1, (1 << 24) // len(shifts))
+    for start in range(0, keys.numel(), chunk):
+        coords = decode_keys(keys[start : start + chunk])
+        shifted = encode_keys((coords[:, None, :] + shifts[None]).reshape(-1, 3))
+        out = torch.unique(torch.cat((out, shifted)))
+    return out
 
 
 def _march(volume: np.ndarray, valid: np.ndarray, observed: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

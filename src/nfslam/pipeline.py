@@ -192,17 +192,21 @@ class Pipeline:
         resolution: float | None = None,
         levels: int | None = None,
         color_by_level: bool = False,
-        mask_level: int = -1,
+        mask_level: int | None = None,
         mask: str = "observed",
+        grow: int | None = None,
     ):
-        """Marching-cubes mesh of the field (see `nfslam.mesh.extract_mesh`)."""
+        """Marching-cubes mesh of the field (see `nfslam.mesh.extract_mesh`); the mask's level and growth
+        default to the config's `mesh` section."""
         from nfslam.mesh import extract_mesh
 
+        opts = self.config.mesh
         return extract_mesh(
             self.field,
             resolution=resolution,
             levels=levels,
             color_by_level=color_by_level,
-            mask_level=mask_level,
+            mask_level=opts.mask_level if mask_level is None else mask_level,
             mask=mask,
+            grow=opts.grow if grow is None else grow,
         )

@@ -83,6 +83,11 @@ class MappingOptions:
     free_range: tuple[float, float] = (0.3, 3.0)  # m before the hit where free-space samples fall
     behind_samples: int = 1  # per point, beyond the hit
     behind_range: tuple[float, float] = (0.1, 0.4)  # m behind the hit
+    # Per point, off the hit along the scan's surface normal (from `normal_neighbors` neighbours), a
+    # random side each, |offset| uniform in `normal_range`: they constrain the field behind and in front of
+    # surfaces seen at grazing angles, where ray samples hardly leave the surface.
+    normal_samples: int = 0
+    normal_range: tuple[float, float] = (0.05, 0.3)  # m from the hit along the normal
     truncation: float = 0.5  # m; targets are clamped to ±truncation
     # Target distance: to the closest measured point (paper), or to that point's tangent plane ("plane",
     # normals from `normal_neighbors` neighbours, within `disc_radius` of the point): far less biased where
@@ -143,6 +148,21 @@ class SemanticOptions:
 
 
 @dataclass
+class MeshOptions:
+    """Which cells marching cubes may mesh (`nfslam.mesh.extract_mesh`)."""
+
+    # Level whose voxels that held a measurement form the mask (-1: the finest).
+    mask_level: int = -1
+    # Voxels of that level by which the mask grows in every direction: far scan lines leave strips one
+    # voxel wide; growing by one fills the gaps between them where the field was trained on both sides.
+    grow: int = 0
+
+    def __post_init__(self) -> None:
+        if self.grow < 0:
+            raise ValueError(f"mesh.grow must be >= 0 voxels, not {self.grow}")
+
+
+@dataclass
 class RunConfig:
     dataset: DatasetOptions = field(default_factory=DatasetOptions)
     preprocess: PreprocessOptions = field(default_factory=PreprocessOptions)
@@ -151,6 +171,7 @@ class RunConfig:
     mapping: MappingOptions = dataclasses.field(default_factory=MappingOptions)
     tracking: TrackingOptions = dataclasses.field(default_factory=TrackingOptions)
     semantics: SemanticOptions = dataclasses.field(default_factory=SemanticOptions)
+    mesh: MeshOptions = dataclasses.field(default_factory=MeshOptions)
     device: str = "cpu"  # torch device for the field and the mapper: cpu, cuda, cuda:1, ...
 
 

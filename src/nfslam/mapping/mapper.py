@@ -183,7 +183,7 @@ class Mapper:
             stats.stage_ms = dict(clock.ms)
             return stats
 
-        per_point = opt.surface_samples + opt.free_samples + opt.behind_samples
+        per_point = opt.surface_samples + opt.free_samples + opt.behind_samples + opt.normal_samples
         sampled = hits
         if opt.max_samples and hits.shape[0] * per_point > opt.max_samples:
             keep = max(1, opt.max_samples // max(per_point, 1))
@@ -191,6 +191,20 @@ class Mapper:
             sampled = hits[pick]
             if hit_labels is not None:
                 hit_labels = hit_labels[pick]
+        clock.lap("sampling")
+        # The KD-tree over the scan gives the targets and, for normal samples, the hits' normals.
+        plane = opt.target == "plane"
+        nearest = NearestPoints(
+            cloud.cpu().numpy(),
+            normals_k=opt.normal_neighbors if plane or opt.normal_samples else 0,
+            disc_radius=opt.disc_radius,
+            plane=plane,
+        )
+        normals = None
+        if opt.normal_samples:
+            normals = torch.from_numpy(nearest.normals_at(sampled.cpu().numpy(), origin.cpu().numpy()))
+            normals = normals.to(self.device)
+        clock.lap("nn")
         rays = sample_rays(
             sampled,
             origin,
@@ -201,6 +215,9 @@ class Mapper:
             opt.behind_samples,
             opt.behind_range,
             self._gen,
+            normals,
+            opt.normal_samples,
+            opt.normal_range,
         )
         clock.lap("sampling")
         stats.new_corners = self.field.allocate(hits, opt.dilation, opt.dilation_shape)
@@ -243,10 +260,6 @@ class Mapper:
                 semantic = (self._lookup(samples[labelled]), all_labels[labelled])
         clock.lap("lookup")
 
-        plane = opt.target == "plane"
-        nearest = NearestPoints(
-            cloud.cpu().numpy(), normals_k=opt.normal_neighbors if plane else 0, disc_radius=opt.disc_radius
-        )
         target = torch.cat((signed_targets(ray_pts, ray_sign, nearest, opt.truncation), replay_target))
         clock.lap("nn")
 

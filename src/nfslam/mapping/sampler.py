@@ -1,7 +1,11 @@
 """Training samples from one scan: where to query the field and what signed distance it should say there.
 
 Per measured point: `surface` samples along the ray at Gaussian offsets around the hit, `free` samples in
-front of it (between the sensor and the hit) and a few `behind` it. The target is the distance from the
+front of it (between the sensor and the hit), a few `behind` it, and optionally `normal` samples off the
+hit along the surface normal, on either side. Ray samples alone leave the space just behind a grazingly
+seen surface (a road 20 m away) almost untouched: a sample 0.3 m past the hit along a ray at 3° lies
+1.5 cm below the road. There the field's sign is free, and a mesh a voxel beyond the measured strips
+grows spurious sheets; samples along the normal reach that space at any incidence. The target is the distance from the
 sample to the closest measured point (paper Sec. 3.A: y(x) approximated as the distance to the closest
 LiDAR point), signed by the side of the surface the sample lies on along its ray, and truncated: far
 from any surface the nearest point says little about the true distance.
@@ -40,11 +44,17 @@ def sample_rays(
     behind_samples: int,
     behind_range: tuple[float, float],
     generator: torch.Generator | None = None,
+    normals: torch.Tensor | None = None,
+    normal_samples: int = 0,
+    normal_range: tuple[float, float] = (0.05, 0.3),
 ) -> RaySamples:
     """Samples on the rays from `origin` (3,) to `hits` (N, 3), all in one batched draw.
 
     Offsets are signed distances along the ray from the hit (negative: towards the sensor). Free-space
-    samples never go behind the sensor: their offset is capped at 95% of the ray length.
+    samples never go behind the sensor: their offset is capped at 95% of the ray length. `normal_samples`
+    per hit go along `normals` (N, 3, unit, facing the sensor) instead, |offset| uniform in `normal_range`
+    and a random side each: in front count as free space, behind as behind. Samples are laid out hit by
+    hit, so sample i belongs to hit i // (samples per hit).
     """
     device, dtype = hits.device, hits.dtype
     n = hits.shape[0]
@@ -68,13 +78,24 @@ def sample_rays(
     if behind_samples:
         offsets.append(uniform(behind_samples, behind_range[0], behind_range[1]))
         kinds.append(BEHIND)
-    if not offsets:
-        raise ValueError("no samples per point: surface, free and behind counts are all zero")
-    offset = torch.cat(offsets, dim=1)  # (N, M)
+    if not offsets and not normal_samples:
+        raise ValueError("no samples per point: surface, free, behind and normal counts are all zero")
+    along_ray = sum(o.shape[1] for o in offsets)
     kind = torch.cat(
         [torch.full((o.shape[1],), k, dtype=torch.uint8, device=device) for o, k in zip(offsets, kinds, strict=True)]
+        + [torch.zeros(0, dtype=torch.uint8, device=device)]
     ).expand(n, -1)
-    points = hits[:, None, :] + offset[..., None] * direction[:, None, :]
+    offset = torch.cat(offsets, dim=1) if offsets else hits.new_zeros((n, 0))  # (N, M)
+    step = direction[:, None, :].expand(n, along_ray, 3)
+    if normal_samples:
+        if normals is None:
+            raise ValueError("normal samples need the hits' normals")
+        side = torch.randint(0, 2, (n, normal_samples), generator=generator, device=device).to(dtype) * 2 - 1
+        offset = torch.cat((offset, side * uniform(normal_samples, normal_range[0], normal_range[1])), dim=1)
+        kind = torch.cat((kind, torch.where(side > 0, BEHIND, FREE).to(torch.uint8)), dim=1)
+        # Positive offsets go away from the sensor's side of the surface, as along the ray.
+        step = torch.cat((step, -normals[:, None, :].expand(n, normal_samples, 3)), dim=1)
+    points = hits[:, None, :] + offset[..., None] * step
     sign = torch.where(offset > 0, -1.0, 1.0).to(dtype)
     return RaySamples(points=points.reshape(-1, 3), sign=sign.reshape(-1), kind=kind.reshape(-1))
 
@@ -89,13 +110,14 @@ class NearestPoints:
     grazingly seen road is mostly the gap to the next scan line, not the height above the road.
     """
 
-    def __init__(self, cloud: np.ndarray, normals_k: int = 0, disc_radius: float = 0.0) -> None:
+    def __init__(self, cloud: np.ndarray, normals_k: int = 0, disc_radius: float = 0.0, plane: bool = True) -> None:
         import open3d as o3d
 
         self._o3d = o3d
         self.size = int(len(cloud))
         self.cloud = np.ascontiguousarray(cloud, np.float32)
         self.disc_radius = float(disc_radius)
+        self.plane = bool(plane)  # False: normals only for `normals_at`, distances to the points
         self.normals: np.ndarray | None = None
         tensor = o3d.core.Tensor(self.cloud)
         if normals_k > 0 and self.size >= 3:
@@ -105,6 +127,17 @@ class NearestPoints:
         self._nns = o3d.core.nns.NearestNeighborSearch(tensor)
         self._nns.knn_index()
 
+    def normals_at(self, points: np.ndarray, origin: np.ndarray) -> np.ndarray:
+        """(P, 3) float32 unit normal of each point's nearest cloud point, turned to face `origin` (3,)
+        (estimated normals have no side; the sensor saw the surface from its own)."""
+        if self.normals is None:
+            raise ValueError("this cloud has no normals: build it with normals_k > 0")
+        points = np.ascontiguousarray(points, np.float32)
+        idx, _ = self._nns.knn_search(self._o3d.core.Tensor(points), 1)
+        n = self.normals[idx.numpy()[:, 0]]
+        flip = np.einsum("ij,ij->i", n, origin[None, :] - points) < 0
+        return np.where(flip[:, None], -n, n).astype(np.float32)
+
     def distance(self, queries: np.ndarray) -> np.ndarray:
         """(Q,) float32 distance from each query to its nearest cloud point (or that point's plane)."""
         if len(queries) == 0:
@@ -112,7 +145,7 @@ class NearestPoints:
         queries = np.ascontiguousarray(queries, np.float32)
         idx, d2 = self._nns.knn_search(self._o3d.core.Tensor(queries), 1)
         dist = np.sqrt(d2.numpy()[:, 0])
-        if self.normals is None:
+        if self.normals is None or not self.plane:
             return dist
         i = idx.numpy()[:, 0]
         plane = np.abs(np.einsum("ij,ij->i", queries - self.cloud[i], self.normals[i]))

@@ -1,0 +1,14 @@
+# The simulator's scenes mapped with known poses (`nfslam run --poses gt`, eval/bench_mapping.py quality):
+# `synthetic` plus what cuts the spurious sheets a voxel off the surface, so that the mesh mask can grow by
+# one voxel and fill the gaps between far scan lines (README, "Mapping quality"; 150 town frames, exact
+# distances: F 85.9 -> 88.8 %). Not measured for tracking: SLAM on the simulator keeps `synthetic`.
+base: synthetic
+mapping:
+  target: plane            # distances to the closest point's tangent plane, not to the point
+  normal_samples: 2        # samples off the surface along its normal, either side
+  normal_range: [0.05, 0.3]
+  # A tenth of the paper preset's forgetting weights: with the full ones, regions first mapped from afar
+  # keep a wrong coarse level that later close views cannot pull back.
+  reg_weights: [0.001, 0.0003, 0.0001]
+mesh:
+  grow: 1
