@@ -3,6 +3,8 @@
     python eval/bench_mapping.py speed   [--root KITTI] [--presets paper fast] [--frames 12] [--repeat 3]
     python eval/bench_mapping.py memory  --root SIM_TOWN [--preset fast] [--frames 400]
     python eval/bench_mapping.py quality --root SIM_TOWN [--preset synthetic] [--frames 0:564] [--out DIR]
+    python eval/bench_mapping.py masks   --root SIM_TOWN150 [--preset synthetic] [--set JSON] [--frames 150]
+    python eval/bench_mapping.py exact   RUN/mesh.ply ... --gt SIM_TOWN/sequences/00/gt_mesh.ply
 
 `speed` maps the first frames of a real 64-beam sequence (KITTI 00 in ../shared/data by default) with
 each preset and prints milliseconds per stage (mean over frames after a warm-up, best of `--repeat` runs,
@@ -10,12 +12,15 @@ since the CPU may be shared); `memory` maps many frames and prints the map's siz
 resident memory; `quality` maps a simulated sequence with ground-truth poses, writes a run directory
 with the full mesh and the coarse-level-only mesh, and evaluates both against the simulator's ground truth
 with the code behind `nfslam eval-mesh` (the run's gt_mesh.ply, its default, and gt_observed.ply: the
-sampled ground truth inside the 0.5 m voxels that LiDAR points hit, i.e. what the scans observed).
+sampled ground truth inside the 0.5 m voxels that LiDAR points hit, i.e. what the scans observed);
+`masks` maps the same way and meshes with several masks (`mesh.mask_level`, `mesh.grow`), measured with
+exact point-to-triangle distances to gt_mesh.ply, which a large map's capped mesh samples cannot give.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import resource
 import sys
 import time
@@ -194,6 +199,76 @@ def quality(args: argparse.Namespace) -> None:
     console.print(f"run directory: {run_dir}  (check: nfslam eval-mesh {run_dir} --no-save)", highlight=False)
 
 
+def _exact_quality(mesh, gt_scene, gt_points: np.ndarray, samples: int) -> tuple[float, ...]:
+    """acc, comp, C-L1 (cm), P, R, F (%) and area (m²) from exact point-to-triangle distances.
+
+    `eval-mesh`'s protocol measures to points sampled on the other mesh, so on a large map (whose samples
+    are capped at 10 M) the sample spacing adds to every distance; comparing mask variants wants the
+    distances themselves. Same crop, truncations and 0.1 m threshold as the protocol."""
+    import open3d as o3d
+
+    o3d.utility.random.seed(1)
+    pred = np.asarray(mesh.sample_points_uniformly(samples).points).astype(np.float32)
+    lo, hi = gt_points.min(0) - 0.02, gt_points.max(0) + 0.02
+    pred = pred[((pred >= lo) & (pred <= hi)).all(1)]
+    d_pred = gt_scene.compute_distance(o3d.core.Tensor(pred)).numpy()
+    scene = o3d.t.geometry.RaycastingScene()
+    scene.add_triangles(o3d.t.geometry.TriangleMesh.from_legacy(mesh))
+    d_gt = scene.compute_distance(o3d.core.Tensor(gt_points)).numpy()
+    inlier = d_pred <= 0.2
+    acc, comp = float(d_pred[inlier].mean()), float(np.minimum(d_gt, 2.0).mean())
+    precision, recall = float((d_pred[inlier] < 0.1).mean() * 100), float((d_gt < 0.1).mean() * 100)
+    fscore = 2 * precision * recall / max(precision + recall, 1e-9)
+    return acc * 100, comp * 100, (acc + comp) * 50, precision, recall, fscore, mesh.get_surface_area()
+
+
+def masks(args: argparse.Namespace) -> None:
+    """Map `--frames` scans with ground-truth poses, then mesh with each mask and measure exactly."""
+    import open3d as o3d
+
+    from nfslam.mesh import extract_mesh
+
+    pipe = _pipeline(args.preset, args.root, json.loads(args.set), profile=False)
+    t0 = time.perf_counter()
+    for i in range(min(args.frames, len(pipe.sequence))):
+        pipe.step(i)
+    console.print(f"mapped {args.frames} frames in {time.perf_counter() - t0:.0f} s", highlight=False)
+    gt = o3d.io.read_triangle_mesh(str(pipe.sequence.root / "sequences" / pipe.sequence.sequence / "gt_mesh.ply"))
+    gt_scene = o3d.t.geometry.RaycastingScene()
+    gt_scene.add_triangles(o3d.t.geometry.TriangleMesh.from_legacy(gt))
+    o3d.utility.random.seed(0)
+    gt_points = np.asarray(gt.sample_points_uniformly(args.samples).points).astype(np.float32)
+    table = Table(title=f"mesh masks, exact distances: {pipe.sequence.name} 0:{args.frames}, {args.preset} {args.set}")
+    for col in ("mask level", "grow", "Acc cm", "Comp cm", "C-L1 cm", "P %", "R %", "F@0.1 %", "area m²"):
+        table.add_column(col, justify="right")
+    for spec in args.masks:  # LEVEL:GROW, e.g. -1:0 (the finest level's observed voxels), -1:1, 1:0
+        level, grow = (int(v) for v in spec.split(":"))
+        mesh = extract_mesh(pipe.field, pipe.field.resolution, mask_level=level, grow=grow)
+        r = _exact_quality(mesh, gt_scene, gt_points, args.samples)
+        cells = [f"{v:.2f}" for v in r[:3]] + [f"{v:.1f}" for v in r[3:6]] + [f"{r[6]:,.0f}"]
+        table.add_row(str(level), str(grow), *cells)
+    console.print(table)
+
+
+def exact(args: argparse.Namespace) -> None:
+    """Meshes already written (run directories' mesh.ply), measured as `masks` measures."""
+    import open3d as o3d
+
+    gt = o3d.io.read_triangle_mesh(str(args.gt))
+    gt_scene = o3d.t.geometry.RaycastingScene()
+    gt_scene.add_triangles(o3d.t.geometry.TriangleMesh.from_legacy(gt))
+    o3d.utility.random.seed(0)
+    gt_points = np.asarray(gt.sample_points_uniformly(args.samples).points).astype(np.float32)
+    table = Table(title=f"exact distances to {args.gt}")
+    for col in ("mesh", "Acc cm", "Comp cm", "C-L1 cm", "P %", "R %", "F@0.1 %", "area m²"):
+        table.add_column(col, justify="right")
+    for path in args.meshes:
+        r = _exact_quality(o3d.io.read_triangle_mesh(str(path)), gt_scene, gt_points, args.samples)
+        cells = [f"{v:.2f}" for v in r[:3]] + [f"{v:.1f}" for v in r[3:6]] + [f"{r[6]:,.0f}"]
+        table.add_row(str(path), *cells)
+    console.print(table)
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -220,6 +295,21 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--out", type=Path, default=ROOT / "results")
     p.add_argument("--threads", type=int, default=None)
     p.set_defaults(run=quality)
+    p = sub.add_parser("masks", help="mesh masks compared by exact point-to-mesh distances")
+    p.add_argument("--root", type=Path, required=True)
+    p.add_argument("--preset", default="synthetic")
+    p.add_argument("--set", default="{}", help='JSON overrides of the preset, e.g. \'{"mapping": {"iters": 30}}\'')
+    p.add_argument("--frames", type=int, default=150)
+    p.add_argument("--masks", nargs="+", default=["-1:0", "-1:1", "1:0"], help="LEVEL:GROW per mesh")
+    p.add_argument("--samples", type=int, default=2_000_000, help="points sampled on each mesh")
+    p.add_argument("--threads", type=int, default=None)
+    p.set_defaults(run=masks)
+    p = sub.add_parser("exact", help="written meshes measured with exact point-to-mesh distances")
+    p.add_argument("meshes", type=Path, nargs="+")
+    p.add_argument("--gt", type=Path, required=True, help="ground-truth mesh (a simulated sequence's gt_mesh.ply)")
+    p.add_argument("--samples", type=int, default=2_000_000)
+    p.add_argument("--threads", type=int, default=None)
+    p.set_defaults(run=exact)
     args = parser.parse_args(argv)
     if args.threads:
         torch.set_num_threads(args.threads)
