@@ -25,6 +25,7 @@ import resource
 import sys
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import torch
@@ -34,6 +35,9 @@ from rich.table import Table
 from nfslam.datasets import open_sequence
 from nfslam.pipeline import Pipeline
 from nfslam.runconfig import config_dict, load_run_config
+
+if TYPE_CHECKING:
+    import open3d as o3d
 
 ROOT = Path(__file__).resolve().parents[1]
 KITTI_TINY = ROOT / ".." / "shared" / "data" / "kitti00_tiny"
@@ -199,7 +203,24 @@ def quality(args: argparse.Namespace) -> None:
     console.print(f"run directory: {run_dir}  (check: nfslam eval-mesh {run_dir} --no-save)", highlight=False)
 
 
-def _exact_quality(mesh, gt_scene, gt_points: np.ndarray, samples: int) -> tuple[float, ...]:
+def _exact_ground_truth(path: Path, samples: int) -> tuple[o3d.t.geometry.RaycastingScene, np.ndarray]:
+    """The ground-truth mesh as a distance query scene and as `samples` points on it (fixed seed)."""
+    import open3d as o3d
+
+    gt = o3d.io.read_triangle_mesh(str(path))
+    scene = o3d.t.geometry.RaycastingScene()
+    scene.add_triangles(o3d.t.geometry.TriangleMesh.from_legacy(gt))
+    o3d.utility.random.seed(0)
+    return scene, np.asarray(gt.sample_points_uniformly(samples).points).astype(np.float32)
+
+
+def _exact_cells(r: tuple[float, ...]) -> list[str]:
+    return [f"{v:.2f}" for v in r[:3]] + [f"{v:.1f}" for v in r[3:6]] + [f"{r[6]:,.0f}"]
+
+
+def _exact_quality(
+    mesh: o3d.geometry.TriangleMesh, gt_scene: o3d.t.geometry.RaycastingScene, gt_points: np.ndarray, samples: int
+) -> tuple[float, ...]:
     """acc, comp, C-L1 (cm), P, R, F (%) and area (m²) from exact point-to-triangle distances.
 
     `eval-mesh`'s protocol measures to points sampled on the other mesh, so on a large map (whose samples
@@ -224,8 +245,6 @@ def _exact_quality(mesh, gt_scene, gt_points: np.ndarray, samples: int) -> tuple
 
 def masks(args: argparse.Namespace) -> None:
     """Map `--frames` scans with ground-truth poses, then mesh with each mask and measure exactly."""
-    import open3d as o3d
-
     from nfslam.mesh import extract_mesh
 
     pipe = _pipeline(args.preset, args.root, json.loads(args.set), profile=False)
@@ -233,11 +252,9 @@ def masks(args: argparse.Namespace) -> None:
     for i in range(min(args.frames, len(pipe.sequence))):
         pipe.step(i)
     console.print(f"mapped {args.frames} frames in {time.perf_counter() - t0:.0f} s", highlight=False)
-    gt = o3d.io.read_triangle_mesh(str(pipe.sequence.root / "sequences" / pipe.sequence.sequence / "gt_mesh.ply"))
-    gt_scene = o3d.t.geometry.RaycastingScene()
-    gt_scene.add_triangles(o3d.t.geometry.TriangleMesh.from_legacy(gt))
-    o3d.utility.random.seed(0)
-    gt_points = np.asarray(gt.sample_points_uniformly(args.samples).points).astype(np.float32)
+    gt_scene, gt_points = _exact_ground_truth(
+        pipe.sequence.root / "sequences" / pipe.sequence.sequence / "gt_mesh.ply", args.samples
+    )
     table = Table(title=f"mesh masks, exact distances: {pipe.sequence.name} 0:{args.frames}, {args.preset} {args.set}")
     for col in ("mask level", "grow", "Acc cm", "Comp cm", "C-L1 cm", "P %", "R %", "F@0.1 %", "area m²"):
         table.add_column(col, justify="right")
@@ -245,8 +262,7 @@ def masks(args: argparse.Namespace) -> None:
         level, grow = (int(v) for v in spec.split(":"))
         mesh = extract_mesh(pipe.field, pipe.field.resolution, mask_level=level, grow=grow)
         r = _exact_quality(mesh, gt_scene, gt_points, args.samples)
-        cells = [f"{v:.2f}" for v in r[:3]] + [f"{v:.1f}" for v in r[3:6]] + [f"{r[6]:,.0f}"]
-        table.add_row(str(level), str(grow), *cells)
+        table.add_row(str(level), str(grow), *_exact_cells(r))
     console.print(table)
 
 
@@ -254,18 +270,13 @@ def exact(args: argparse.Namespace) -> None:
     """Meshes already written (run directories' mesh.ply), measured as `masks` measures."""
     import open3d as o3d
 
-    gt = o3d.io.read_triangle_mesh(str(args.gt))
-    gt_scene = o3d.t.geometry.RaycastingScene()
-    gt_scene.add_triangles(o3d.t.geometry.TriangleMesh.from_legacy(gt))
-    o3d.utility.random.seed(0)
-    gt_points = np.asarray(gt.sample_points_uniformly(args.samples).points).astype(np.float32)
+    gt_scene, gt_points = _exact_ground_truth(args.gt, args.samples)
     table = Table(title=f"exact distances to {args.gt}")
     for col in ("mesh", "Acc cm", "Comp cm", "C-L1 cm", "P %", "R %", "F@0.1 %", "area m²"):
         table.add_column(col, justify="right")
     for path in args.meshes:
         r = _exact_quality(o3d.io.read_triangle_mesh(str(path)), gt_scene, gt_points, args.samples)
-        cells = [f"{v:.2f}" for v in r[:3]] + [f"{v:.1f}" for v in r[3:6]] + [f"{r[6]:,.0f}"]
-        table.add_row(str(path), *cells)
+        table.add_row(str(path), *_exact_cells(r))
     console.print(table)
 
 

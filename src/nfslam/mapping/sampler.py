@@ -5,10 +5,12 @@ front of it (between the sensor and the hit), a few `behind` it, and optionally 
 hit along the surface normal, on either side. Ray samples alone leave the space just behind a grazingly
 seen surface (a road 20 m away) almost untouched: a sample 0.3 m past the hit along a ray at 3° lies
 1.5 cm below the road. There the field's sign is free, and a mesh a voxel beyond the measured strips
-grows spurious sheets; samples along the normal reach that space at any incidence. The target is the distance from the
-sample to the closest measured point (paper Sec. 3.A: y(x) approximated as the distance to the closest
-LiDAR point), signed by the side of the surface the sample lies on along its ray, and truncated: far
-from any surface the nearest point says little about the true distance.
+grows spurious sheets; samples along the normal reach that space at any incidence.
+
+The target is the distance from the sample to the closest measured point (paper Sec. 3.A: y(x)
+approximated as the distance to the closest LiDAR point), signed by the side of the surface the sample
+lies on along its ray, and truncated: far from any surface the nearest point says little about the true
+distance.
 """
 
 from __future__ import annotations
