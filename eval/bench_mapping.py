@@ -258,8 +258,9 @@ def masks(args: argparse.Namespace) -> None:
     table = Table(title=f"mesh masks, exact distances: {pipe.sequence.name} 0:{args.frames}, {args.preset} {args.set}")
     for col in ("mask level", "grow", "Acc cm", "Comp cm", "C-L1 cm", "P %", "R %", "F@0.1 %", "area m²"):
         table.add_column(col, justify="right")
-    for spec in args.masks:  # LEVEL:GROW, e.g. -1:0 (the finest level's observed voxels), -1:1, 1:0
-        level, grow = (int(v) for v in spec.split(":"))
+    for spec in args.masks:  # LEVEL:GROW, e.g. fine:0 (the finest level's observed voxels), fine:1, 1:0
+        name, grow_text = spec.split(":")
+        level, grow = (-1 if name == "fine" else int(name)), int(grow_text)
         mesh = extract_mesh(pipe.field, pipe.field.resolution, mask_level=level, grow=grow)
         r = _exact_quality(mesh, gt_scene, gt_points, args.samples)
         table.add_row(str(level), str(grow), *_exact_cells(r))
@@ -311,7 +312,12 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--preset", default="synthetic")
     p.add_argument("--set", default="{}", help='JSON overrides of the preset, e.g. \'{"mapping": {"iters": 30}}\'')
     p.add_argument("--frames", type=int, default=150)
-    p.add_argument("--masks", nargs="+", default=["-1:0", "-1:1", "1:0"], help="LEVEL:GROW per mesh")
+    p.add_argument(
+        "--masks",
+        nargs="+",
+        default=["fine:0", "fine:1", "1:0"],
+        help="LEVEL:GROW per mesh (LEVEL: 0 coarsest .. fine)",
+    )
     p.add_argument("--samples", type=int, default=2_000_000, help="points sampled on each mesh")
     p.add_argument("--threads", type=int, default=None)
     p.set_defaults(run=masks)
