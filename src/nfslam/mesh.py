@@ -28,7 +28,7 @@ import torch
 from skimage import measure
 
 from nfslam.field import NeuralField
-from nfslam.geometry.voxel import decode_keys, encode_keys, in_key_range, sorted_lookup
+from nfslam.geometry.voxel import decode_keys, encode_keys
 
 
 def _blocks(field: NeuralField, block_m: float, level: int, allocated: bool) -> torch.Tensor:
@@ -103,8 +103,7 @@ def extract_mesh(
             sdf[valid] = field.sdf_batched(points[valid], levels)
         centres = ((group[:, None, :] * block + cell_ijk[None]).reshape(-1, 3).double() + 0.5) * res
         if grown is not None:
-            coords = torch.floor(centres / grid.voxel_size).long()
-            observed = sorted_lookup(grown, encode_keys(coords))[1] & in_key_range(coords)
+            observed = grid.in_keys(grown, centres.float())
         elif mask == "observed":
             observed = grid.observed_contains(centres.float())
         else:

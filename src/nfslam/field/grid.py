@@ -133,17 +133,20 @@ class SparseGrid:
 
     def contains(self, points: torch.Tensor) -> torch.Tensor:
         """(Q,) bool: whether each point lies in an allocated voxel (cheaper than `lookup`)."""
-        coords = torch.floor(points / self.voxel_size).long()
-        _, found = sorted_lookup(self.keys, encode_keys(coords))
-        return found & in_key_range(coords)
+        return self.in_keys(self.keys, points)
 
     def observed_contains(self, points: torch.Tensor) -> torch.Tensor:
         """(Q,) bool: whether each point lies in a voxel that held a measured point (without the dilation
         band). Falls back to `contains` for grids allocated without dilation."""
         if self.observed.numel() == 0:
             return self.contains(points)
+        return self.in_keys(self.observed, points)
+
+    def in_keys(self, sorted_keys: torch.Tensor, points: torch.Tensor) -> torch.Tensor:
+        """(Q,) bool: whether each point lies in one of the voxels (of this grid's size) `sorted_keys` names;
+        also for key sets derived from the grid's own, such as a mesh mask grown around `observed`."""
         coords = torch.floor(points / self.voxel_size).long()
-        _, found = sorted_lookup(self.observed, encode_keys(coords))
+        _, found = sorted_lookup(sorted_keys, encode_keys(coords))
         return found & in_key_range(coords)
 
     def voxel_coords(self) -> torch.Tensor:
