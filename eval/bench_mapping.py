@@ -13,7 +13,8 @@ resident memory; `quality` maps a simulated sequence with ground-truth poses, wr
 with the full mesh and the coarse-level-only mesh, and evaluates both against the simulator's ground truth
 with the code behind `nfslam eval-mesh` (the run's gt_mesh.ply, its default, and gt_observed.ply: the
 sampled ground truth inside the 0.5 m voxels that LiDAR points hit, i.e. what the scans observed);
-`masks` maps the same way and meshes with several masks (`mesh.mask_level`, `mesh.grow`), measured with
+`masks` maps the same way and meshes with several masks (`mesh.mask_level`, `mesh.grow`, `mesh.grow_along`
+and its plane tolerance and angle), measured with
 exact point-to-triangle distances to gt_mesh.ply, which a large map's capped mesh samples cannot give.
 """
 
@@ -168,6 +169,8 @@ def quality(args: argparse.Namespace) -> None:
         meshes = {"full": pipe.mesh(res), "coarse level only": pipe.mesh(res, levels=1)}
         w.write_mesh(meshes["full"])
     write_mesh(meshes["coarse level only"], run_dir / "mesh_coarse.ply")
+    if args.save_field:  # the whole mapped field, pickled: re-meshing a 35-minute map needs no re-mapping
+        torch.save(pipe.field, args.save_field)
     console.print(f"mapped {stop - start} frames in {time.perf_counter() - t0:.0f} s ({np.mean(ms):.0f} ms/frame)")
     seq_dir = seq.root / "sequences" / seq.sequence
     gts = {"gt_mesh (seen triangles; eval-mesh default)": seq_dir / "gt_mesh.ply"}
@@ -256,14 +259,23 @@ def masks(args: argparse.Namespace) -> None:
         pipe.sequence.root / "sequences" / pipe.sequence.sequence / "gt_mesh.ply", args.samples
     )
     table = Table(title=f"mesh masks, exact distances: {pipe.sequence.name} 0:{args.frames}, {args.preset} {args.set}")
-    for col in ("mask level", "grow", "Acc cm", "Comp cm", "C-L1 cm", "P %", "R %", "F@0.1 %", "area m²"):
+    for col in ("mask level", "grow", "along", "Acc cm", "Comp cm", "C-L1 cm", "P %", "R %", "F@0.1 %", "area m²"):
         table.add_column(col, justify="right")
-    for spec in args.masks:  # LEVEL:GROW, e.g. fine:0 (the finest level's observed voxels), fine:1, 1:0
-        name, grow_text = spec.split(":")
-        level, grow = (-1 if name == "fine" else int(name)), int(grow_text)
-        mesh = extract_mesh(pipe.field, pipe.field.resolution, mask_level=level, grow=grow)
+    defaults = pipe.config.mesh
+    for spec in args.masks:  # LEVEL:GROW[:ALONG[:TOLERANCE:ANGLE]], e.g. fine:0, fine:1, 1:0, fine:1:surface
+        parts = spec.split(":")
+        level, grow = (-1 if parts[0] == "fine" else int(parts[0])), int(parts[1])
+        along = parts[2] if len(parts) > 2 else "cube"
+        tolerance, angle = (
+            (float(v) for v in parts[3:5]) if len(parts) > 3 else (defaults.plane_tolerance, defaults.plane_angle)
+        )
+        mesh = extract_mesh(
+            pipe.field, pipe.field.resolution, mask_level=level, grow=grow, grow_along=along,
+            plane_tolerance=tolerance, plane_angle=angle,
+        )  # fmt: skip
         r = _exact_quality(mesh, gt_scene, gt_points, args.samples)
-        table.add_row(str(level), str(grow), *_exact_cells(r))
+        shown = f"{along} {tolerance:g}, {angle:g}°" if along == "surface" else along
+        table.add_row(str(level), str(grow), shown, *_exact_cells(r))
     console.print(table)
 
 
@@ -305,6 +317,7 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--frames", default=":")
     p.add_argument("--resolution", type=float, default=None)
     p.add_argument("--out", type=Path, default=ROOT / "results")
+    p.add_argument("--save-field", type=Path, default=None, help="also pickle the mapped field (torch.save) here")
     p.add_argument("--threads", type=int, default=None)
     p.set_defaults(run=quality)
     p = sub.add_parser("masks", help="mesh masks compared by exact point-to-mesh distances")
@@ -316,7 +329,7 @@ def main(argv: list[str] | None = None) -> None:
         "--masks",
         nargs="+",
         default=["fine:0", "fine:1", "1:0"],
-        help="LEVEL:GROW per mesh (LEVEL: 0 coarsest .. fine)",
+        help="LEVEL:GROW[:ALONG[:TOLERANCE:ANGLE]] per mesh (LEVEL: 0 coarsest .. fine; ALONG: cube or surface)",
     )
     p.add_argument("--samples", type=int, default=2_000_000, help="points sampled on each mesh")
     p.add_argument("--threads", type=int, default=None)

@@ -228,3 +228,15 @@ def test_mesh_of_a_fitted_street(world) -> None:
     gscene = o3d.t.geometry.RaycastingScene()
     gscene.add_triangles(o3d.t.geometry.TriangleMesh.from_legacy(grown))
     assert np.quantile(gscene.compute_distance(o3d.core.Tensor(verts)).numpy(), 0.99) < 1e-4
+    # Growing along the observed surface's tangent plane adds less than the cube, keeps the observed
+    # surface, and what it meshes lies on the street at least as often as the cube's.
+    along = extract_mesh(field, block=16, grow=1, grow_along="surface")
+    assert mesh.get_surface_area() < along.get_surface_area() <= grown.get_surface_area()
+    ascene = o3d.t.geometry.RaycastingScene()
+    ascene.add_triangles(o3d.t.geometry.TriangleMesh.from_legacy(along))
+    assert np.quantile(ascene.compute_distance(o3d.core.Tensor(verts)).numpy(), 0.99) < 1e-4
+    on_street = {}
+    for name, m in (("surface", along), ("cube", grown)):
+        d = scene.compute_distance(o3d.core.Tensor(np.asarray(m.vertices, dtype=np.float32))).numpy()
+        on_street[name] = float(np.mean(d < 0.1))
+    assert on_street["surface"] >= on_street["cube"]

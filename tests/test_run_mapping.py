@@ -8,6 +8,8 @@ import numpy as np
 import pytest
 import yaml
 
+from nfslam.errors import InputError
+from nfslam.runconfig import load_run_config
 from tests.conftest import run_cli
 
 FRAMES = 8
@@ -98,6 +100,19 @@ def test_a_negative_mesh_growth_is_refused_naming_the_config(sim: Path, tmp_path
     assert done.returncode == 2, done.stderr
     assert "grow.yaml" in done.stderr and "mesh.grow must be >= 0" in done.stderr
     assert len(done.stderr.strip().splitlines()) == 1 and not any(tmp_path.glob("sim-*"))
+
+
+@pytest.mark.parametrize(
+    ("mesh", "message"),
+    [
+        ({"grow_along": "sphere"}, "mesh.grow_along must be 'cube' or 'surface', not 'sphere'"),
+        ({"plane_angle": 120.0}, "mesh.plane_angle within 0..90 degrees"),
+        ({"plane_tolerance": -0.1}, "mesh.plane_tolerance must be >= 0"),
+    ],
+)
+def test_bad_mesh_growth_options_are_refused(mesh: dict, message: str) -> None:
+    with pytest.raises(InputError, match=message):
+        load_run_config("synthetic-map", {"mesh": mesh})
 
 
 def test_pose_file_with_the_wrong_count_is_refused(sim: Path, tmp_path: Path) -> None:

@@ -28,7 +28,8 @@ import torch
 from skimage import measure
 
 from nfslam.field import NeuralField
-from nfslam.geometry.voxel import decode_keys, encode_keys
+from nfslam.field.grid import SparseGrid
+from nfslam.geometry.voxel import decode_keys, encode_keys, sorted_lookup
 
 
 def _blocks(field: NeuralField, block_m: float, level: int, allocated: bool) -> torch.Tensor:
@@ -58,6 +59,9 @@ def extract_mesh(
     mask_level: int = -1,
     mask: str = "observed",
     grow: int = 0,
+    grow_along: str = "cube",
+    plane_tolerance: float = 0.3,
+    plane_angle: float = 37.0,
 ) -> o3d.geometry.TriangleMesh:
     """The zero level set of `field` (with the `levels` coarsest levels; None: all) as a triangle mesh,
     sampled every `resolution` metres (default: the finest level's edge).
@@ -69,6 +73,9 @@ def extract_mesh(
     `grow` > 0 widens the observed mask by that many voxels of level `mask_level` in every direction
     (the cube around each observed voxel): far scan lines leave strips one voxel wide, and the surface
     between neighbouring strips is trustworthy only where the field was trained on both sides of it.
+    `grow_along="surface"` grows only into the voxels that the tangent plane of an observed voxel's own
+    surface passes through, and keeps a triangle there only when it continues that plane: its centroid
+    within `plane_tolerance` voxel edges of it, its normal within `plane_angle` degrees of the plane's.
     """
     if mask not in ("observed", "allocated"):
         raise ValueError(f"mask must be 'observed' or 'allocated', not {mask!r}")
@@ -79,11 +86,21 @@ def extract_mesh(
         raise ValueError(f"mask_level must be a level index in 0..{field.num_levels - 1} (or negative)")
     if grow < 0:
         raise ValueError("mask growth must be >= 0 voxels")
+    if grow_along not in ("cube", "surface"):
+        raise ValueError(f"grow_along must be 'cube' or 'surface', not {grow_along!r}")
     level = mask_level % field.num_levels
     grid = field.grids[level]
     block = max(int(block), math.ceil(field.voxel_sizes[level] / res))
     blocks = _blocks(field, block * res, level, mask == "allocated" or grow > 0).to(field.device)
-    grown = _grown_keys(grid.observed if grid.observed.numel() else grid.keys, grow) if grow else None
+    seeds = grid.observed if grid.observed.numel() else grid.keys
+    plane_keys = planes = None
+    if not grow:
+        grown = None
+    elif grow_along == "surface":
+        plane_keys, planes = _tangent_planes(field, level, seeds, grow, levels)
+        grown = torch.unique(torch.cat((seeds, plane_keys)))
+    else:
+        grown = _grown_keys(seeds, grow)
     n = block + 1
     ijk = torch.stack(torch.meshgrid(*(torch.arange(n, device=field.device),) * 3, indexing="ij"), dim=-1).reshape(
         -1, 3
@@ -118,6 +135,11 @@ def extract_mesh(
                 vertices.append(verts + origins[b])
                 faces.append(tris + count)
                 count += len(verts)
+    if planes is not None and faces:
+        verts_all = np.concatenate(vertices) * res
+        tris_all = np.concatenate(faces)
+        tolerance, min_cos = plane_tolerance * grid.voxel_size, math.cos(math.radians(plane_angle))
+        faces = [tris_all[_continuing(verts_all, tris_all, grid, seeds, plane_keys, planes, tolerance, min_cos)]]
     return _assemble(field, vertices, faces, res, color_by_level)
 
 
@@ -133,6 +155,80 @@ def _grown_keys(keys: torch.Tensor, grow: int) -> torch.Tensor:
         shifted = encode_keys((coords[:, None, :] + shifts[None]).reshape(-1, 3))
         out = torch.unique(torch.cat((out, shifted)))
     return out
+
+
+def _tangent_planes(
+    field: NeuralField, level: int, seeds: torch.Tensor, grow: int, levels: int | None
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """The voxels within `grow` voxels of the observed `seeds` that the surface through a seed passes
+    through, as that seed's own field sees it, with the plane itself: (sorted keys (K,) of such voxels that
+    are not seeds, planes (K, 4) as unit normal and offset, n·x + d = 0, from the seed whose plane passes
+    closest to the voxel's centre).
+
+    The field is right within a few centimetres of a measured surface but can be wrong one voxel off it;
+    growing only along the tangent plane fills the strips between scan lines without meshing those voxels.
+    The centre's value and central differences (a quarter voxel either way) of the field being meshed
+    (its `levels` coarsest levels) give the plane: 7 field queries per observed voxel, once per mesh."""
+    size = field.grids[level].voxel_size
+    device = seeds.device
+    r = torch.arange(-grow, grow + 1, device=device)
+    shifts = torch.stack(torch.meshgrid(r, r, r, indexing="ij"), dim=-1).reshape(-1, 3)
+    shifts = shifts[shifts.abs().sum(dim=1) > 0]
+    offsets = shifts.T.float() * size  # (3, S)
+    h = 0.25 * size
+    steps = torch.cat((torch.eye(3, device=device), -torch.eye(3, device=device))) * h  # (6, 3)
+    keys, planes, gaps = [seeds[:0]], [torch.zeros((0, 4), device=device)], [torch.zeros(0, device=device)]
+    for start in range(0, seeds.numel(), 1 << 18):
+        coords = decode_keys(seeds[start : start + (1 << 18)])
+        centres = ((coords.double() + 0.5) * size).float()
+        stencil = torch.cat((centres[None], centres[None] + steps[:, None]), dim=0)  # (7, n, 3)
+        s = field.sdf_batched(stencil.reshape(-1, 3), levels).view(7, -1)
+        grad = ((s[1:4] - s[4:7]) / (2 * h)).T  # (n, 3)
+        norm = grad.norm(dim=1).clamp_min(1e-6)
+        normal = grad / norm[:, None]
+        dist = s[0] / norm  # the centre's distance to the plane
+        gap = dist[:, None] + normal @ offsets  # (n, S): the plane's distance to each neighbour's centre
+        reach = 0.5 * size * normal.abs().sum(dim=1, keepdim=True)  # a plane meets a cube within this
+        seed_i, shift_i = (gap.abs() <= reach).nonzero(as_tuple=True)
+        plane = torch.cat((normal, (dist - (normal * centres).sum(dim=1))[:, None]), dim=1)
+        keys.append(encode_keys(coords[seed_i] + shifts[shift_i]))
+        planes.append(plane[seed_i])
+        gaps.append(gap[seed_i, shift_i].abs())
+    key, plane, gap = torch.cat(keys), torch.cat(planes), torch.cat(gaps)
+    _, is_seed = sorted_lookup(seeds, key)
+    key, plane, gap = key[~is_seed], plane[~is_seed], gap[~is_seed]
+    order = torch.argsort(gap, stable=True)
+    order = order[torch.argsort(key[order], stable=True)]  # by key, the closest plane first
+    key, plane = key[order], plane[order]
+    first = torch.ones_like(key, dtype=torch.bool)
+    first[1:] = key[1:] != key[:-1]
+    return key[first], plane[first]
+
+
+def _continuing(
+    verts: np.ndarray,
+    tris: np.ndarray,
+    grid: SparseGrid,
+    seeds: torch.Tensor,
+    keys: torch.Tensor,
+    planes: torch.Tensor,
+    tolerance: float,
+    min_cos: float,
+) -> np.ndarray:
+    """(T,) bool: the triangles in observed voxels, and those in grown voxels that lie on the voxel's tangent
+    plane (centroid within `tolerance` m of it, normal within acos(`min_cos`) of its normal)."""
+    keep = np.ones(len(tris), dtype=bool)
+    for start in range(0, len(tris), 1 << 21):
+        corners = torch.from_numpy(verts[tris[start : start + (1 << 21)]]).float().to(seeds.device)  # (t, 3, 3)
+        centroid = corners.mean(dim=1)
+        pos, grown = sorted_lookup(keys, encode_keys(torch.floor(centroid / grid.voxel_size).long()))
+        plane = planes[pos]
+        normal = torch.linalg.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
+        cos = (normal * plane[:, :3]).sum(dim=1).abs() / normal.norm(dim=1).clamp_min(1e-12)
+        on_plane = ((centroid * plane[:, :3]).sum(dim=1) + plane[:, 3]).abs() <= tolerance
+        ok = grid.in_keys(seeds, centroid) | (grown & on_plane & (cos >= min_cos))
+        keep[start : start + len(corners)] = ok.cpu().numpy()
+    return keep
 
 
 def _march(volume: np.ndarray, valid: np.ndarray, observed: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

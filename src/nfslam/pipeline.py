@@ -209,4 +209,7 @@ class Pipeline:
             mask_level=opts.mask_level if mask_level is None else mask_level,
             mask=mask,
             grow=opts.grow if grow is None else grow,
+            grow_along=opts.grow_along,
+            plane_tolerance=opts.plane_tolerance,
+            plane_angle=opts.plane_angle,
         )

@@ -156,10 +156,20 @@ class MeshOptions:
     # Voxels of that level by which the mask grows in every direction: far scan lines leave strips one
     # voxel wide; growing by one fills the gaps between them where the field was trained on both sides.
     grow: int = 0
+    # "cube": every neighbour; "surface": only the neighbours the observed surface's tangent plane (from the
+    # field at the voxel's centre) passes through, keeping the triangles there that continue that plane.
+    # The field can be wrong a voxel off a surface seen at grazing angles; the cube meshes those sheets.
+    grow_along: str = "cube"
+    plane_tolerance: float = 0.3  # voxel edges between a kept triangle's centroid and the plane
+    plane_angle: float = 37.0  # degrees between a kept triangle's normal and the plane's
 
     def __post_init__(self) -> None:
         if self.grow < 0:
             raise ValueError(f"mesh.grow must be >= 0 voxels, not {self.grow}")
+        if self.grow_along not in ("cube", "surface"):
+            raise ValueError(f"mesh.grow_along must be 'cube' or 'surface', not {self.grow_along!r}")
+        if self.plane_tolerance < 0 or not 0 <= self.plane_angle <= 90:
+            raise ValueError("mesh.plane_tolerance must be >= 0 and mesh.plane_angle within 0..90 degrees")
 
 
 @dataclass
