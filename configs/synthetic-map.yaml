@@ -12,5 +12,6 @@ mapping:
   reg_weights: [0.001, 0.0003, 0.0001]
 mesh:
   grow: 1
-  # Grow along the observed surface's tangent plane only (150 town frames, exact distances: F 88.8 -> 91.0 %).
+  # Along the observed surface's tangent plane only (150 town frames, exact distances: cube F 88.8 %,
+  # surface 91.0 %).
   grow_along: surface

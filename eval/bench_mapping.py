@@ -265,7 +265,7 @@ def masks(args: argparse.Namespace) -> None:
     for spec in args.masks:  # LEVEL:GROW[:ALONG[:TOLERANCE:ANGLE]], e.g. fine:0, fine:1, 1:0, fine:1:surface
         parts = spec.split(":")
         level, grow = (-1 if parts[0] == "fine" else int(parts[0])), int(parts[1])
-        along = parts[2] if len(parts) > 2 else "cube"
+        along = parts[2] if len(parts) > 2 else defaults.grow_along
         tolerance, angle = (
             (float(v) for v in parts[3:5]) if len(parts) > 3 else (defaults.plane_tolerance, defaults.plane_angle)
         )
@@ -328,7 +328,7 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument(
         "--masks",
         nargs="+",
-        default=["fine:0", "fine:1", "1:0"],
+        default=["fine:0", "fine:1:cube", "fine:1:surface", "1:0"],
         help="LEVEL:GROW[:ALONG[:TOLERANCE:ANGLE]] per mesh (LEVEL: 0 coarsest .. fine; ALONG: cube or surface)",
     )
     p.add_argument("--samples", type=int, default=2_000_000, help="points sampled on each mesh")

@@ -223,14 +223,14 @@ def test_mesh_of_a_fitted_street(world) -> None:
     coloured = extract_mesh(field, block=16, color_by_level=True)
     assert coloured.has_vertex_colors() and len(coloured.vertex_colors) == len(coloured.vertices)
     # A grown mask adds surface next to the observed strips and keeps all of the observed one.
-    grown = extract_mesh(field, block=16, grow=1)
+    grown = extract_mesh(field, block=16, grow=1, grow_along="cube")
     assert grown.get_surface_area() > 1.02 * mesh.get_surface_area()
     gscene = o3d.t.geometry.RaycastingScene()
     gscene.add_triangles(o3d.t.geometry.TriangleMesh.from_legacy(grown))
     assert np.quantile(gscene.compute_distance(o3d.core.Tensor(verts)).numpy(), 0.99) < 1e-4
     # Growing along the observed surface's tangent plane adds less than the cube, keeps the observed
     # surface, and what it meshes lies on the street at least as often as the cube's.
-    along = extract_mesh(field, block=16, grow=1, grow_along="surface")
+    along = extract_mesh(field, block=16, grow=1)  # grows along the surface by default
     assert mesh.get_surface_area() < along.get_surface_area() <= grown.get_surface_area()
     ascene = o3d.t.geometry.RaycastingScene()
     ascene.add_triangles(o3d.t.geometry.TriangleMesh.from_legacy(along))

@@ -159,7 +159,7 @@ class MeshOptions:
     # "cube": every neighbour; "surface": only the neighbours the observed surface's tangent plane (from the
     # field at the voxel's centre) passes through, keeping the triangles there that continue that plane.
     # The field can be wrong a voxel off a surface seen at grazing angles; the cube meshes those sheets.
-    grow_along: str = "cube"
+    grow_along: str = "surface"
     plane_tolerance: float = 0.3  # voxel edges between a kept triangle's centroid and the plane
     plane_angle: float = 37.0  # degrees between a kept triangle's normal and the plane's
 
