@@ -29,7 +29,7 @@ from skimage import measure
 
 from nfslam.field import NeuralField
 from nfslam.field.grid import SparseGrid
-from nfslam.geometry.voxel import decode_keys, encode_keys, sorted_lookup
+from nfslam.geometry.voxel import cube_offsets, decode_keys, encode_keys, sorted_lookup
 
 
 def _blocks(field: NeuralField, block_m: float, level: int, allocated: bool) -> torch.Tensor:
@@ -147,8 +147,7 @@ def extract_mesh(
 def _grown_keys(keys: torch.Tensor, grow: int) -> torch.Tensor:
     """Sorted keys of the voxels within `grow` voxels (cube) of `keys`, built once per mesh; chunked so
     that the (2g+1)³ shifted copies never all sit in memory at once."""
-    r = torch.arange(-grow, grow + 1, device=keys.device)
-    shifts = torch.stack(torch.meshgrid(r, r, r, indexing="ij"), dim=-1).reshape(-1, 3)
+    shifts = cube_offsets(grow, keys.device)
     out = keys
     chunk = max(1, (1 << 24) // len(shifts))
     for start in range(0, keys.numel(), chunk):
@@ -172,8 +171,7 @@ def _tangent_planes(
     (its `levels` coarsest levels) give the plane: 7 field queries per observed voxel, once per mesh."""
     size = field.grids[level].voxel_size
     device = seeds.device
-    r = torch.arange(-grow, grow + 1, device=device)
-    shifts = torch.stack(torch.meshgrid(r, r, r, indexing="ij"), dim=-1).reshape(-1, 3)
+    shifts = cube_offsets(grow, device)
     shifts = shifts[shifts.abs().sum(dim=1) > 0]
     offsets = shifts.T.float() * size  # (3, S)
     h = 0.25 * size

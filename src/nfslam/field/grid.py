@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import torch
 
-from nfslam.geometry.voxel import decode_keys, encode_keys, in_key_range, merge_sorted, sorted_lookup
+from nfslam.geometry.voxel import cube_offsets, decode_keys, encode_keys, in_key_range, merge_sorted, sorted_lookup
 
 # Corner j of a voxel sits at offset ((j >> 2) & 1, (j >> 1) & 1, j & 1): slot order of the MLP input.
 CORNER_OFFSETS = torch.tensor([[(j >> 2) & 1, (j >> 1) & 1, j & 1] for j in range(8)], dtype=torch.long)
@@ -73,8 +73,7 @@ class SparseGrid:
             if fresh_obs.numel() == 0:
                 return 0
             self.observed = merge_sorted(self.observed, None, fresh_obs, None)[0]
-            r = torch.arange(-dilation, dilation + 1, device=self.device)
-            nbr = torch.stack(torch.meshgrid(r, r, r, indexing="ij"), dim=-1).reshape(-1, 3)
+            nbr = cube_offsets(dilation, self.device)
             if shape == "cross":
                 nbr = nbr[nbr.abs().sum(dim=1) <= dilation]
             around = (decode_keys(fresh_obs)[:, None, :] + nbr[None]).reshape(-1, 3)

@@ -37,6 +37,13 @@ def in_key_range(coords: torch.Tensor, dim: int = -1) -> torch.Tensor:
     return (coords.abs() <= COORD_LIMIT).all(dim=dim)
 
 
+def cube_offsets(radius: int, device: torch.device | str = "cpu") -> torch.Tensor:
+    """((2r+1)³, 3) int64 offsets of the voxels within `radius` of one (a cube, the centre included): the
+    neighbourhood that allocation dilates into and mesh masks grow into."""
+    r = torch.arange(-radius, radius + 1, device=device)
+    return torch.stack(torch.meshgrid(r, r, r, indexing="ij"), dim=-1).reshape(-1, 3)
+
+
 def voxel_keys(points: torch.Tensor, size: float) -> tuple[torch.Tensor, torch.Tensor]:
     """Keys and integer coordinates of the voxels (edge `size`) that contain `points` (N, 3)."""
     coords = torch.floor(points / size).long()
