@@ -136,7 +136,7 @@ def extract_mesh(
                 vertices.append(verts + origins[b])
                 faces.append(tris + count)
                 count += len(verts)
-    if planes is not None and faces:
+    if planes is not None and len(planes) and faces:  # no grown voxel: every kept cell is observed
         verts_all = np.concatenate(vertices) * res
         tris_all = np.concatenate(faces)
         tolerance, min_cos = plane_tolerance * grid.voxel_size, math.cos(math.radians(plane_angle))
