@@ -29,7 +29,7 @@ from skimage import measure
 
 from nfslam.field import NeuralField
 from nfslam.field.grid import SparseGrid
-from nfslam.geometry.voxel import cube_offsets, decode_keys, encode_keys, sorted_lookup
+from nfslam.geometry.voxel import cube_offsets, decode_keys, encode_keys, merge_sorted, sorted_lookup, voxel_keys
 
 
 def _blocks(field: NeuralField, block_m: float, level: int, allocated: bool) -> torch.Tensor:
@@ -99,7 +99,7 @@ def extract_mesh(
         grown = None
     elif grow_along == "surface":
         plane_keys, planes = _tangent_planes(field, level, seeds, grow, levels)
-        grown = torch.unique(torch.cat((seeds, plane_keys)))
+        grown = merge_sorted(seeds, None, plane_keys, None)[0]  # both sorted, and disjoint
     else:
         grown = _grown_keys(seeds, grow)
     n = block + 1
@@ -220,12 +220,13 @@ def _continuing(
     for start in range(0, len(tris), 1 << 21):
         corners = torch.from_numpy(verts[tris[start : start + (1 << 21)]]).float().to(seeds.device)  # (t, 3, 3)
         centroid = corners.mean(dim=1)
-        pos, grown = sorted_lookup(keys, encode_keys(torch.floor(centroid / grid.voxel_size).long()))
+        cell = voxel_keys(centroid, grid.voxel_size)[0]
+        pos, grown = sorted_lookup(keys, cell)
         plane = planes[pos]
         normal = torch.linalg.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
         cos = (normal * plane[:, :3]).sum(dim=1).abs() / normal.norm(dim=1).clamp_min(1e-12)
         on_plane = ((centroid * plane[:, :3]).sum(dim=1) + plane[:, 3]).abs() <= tolerance
-        ok = grid.in_keys(seeds, centroid) | (grown & on_plane & (cos >= min_cos))
+        ok = sorted_lookup(seeds, cell)[1] | (grown & on_plane & (cos >= min_cos))
         keep[start : start + len(corners)] = ok.cpu().numpy()
     return keep
 
