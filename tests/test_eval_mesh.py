@@ -59,6 +59,35 @@ def test_concentric_spheres(tmp_path: Path) -> None:
     assert res.fscore == 100.0 and res.cropped == 0
 
 
+def _grid(path: Path, size: float, step: float, z: float) -> Path:
+    """A flat square [0, size]² at height z, triangulated on a `step` grid (many triangles to split)."""
+    n = round(size / step) + 1
+    x, y = np.meshgrid(np.linspace(0, size, n), np.linspace(0, size, n), indexing="ij")
+    vertices = np.stack((x.ravel(), y.ravel(), np.full(n * n, z)), axis=1)
+    i = np.arange(n - 1)[:, None] * n + np.arange(n - 1)[None, :]
+    quads = np.stack((i, i + n, i + n + 1, i + 1), axis=-1).reshape(-1, 4)
+    triangles = np.concatenate((quads[:, [0, 1, 2]], quads[:, [0, 2, 3]]))
+    mesh = o3d.geometry.TriangleMesh(o3d.utility.Vector3dVector(vertices), o3d.utility.Vector3iVector(triangles))
+    return _write(path, mesh)
+
+
+def test_large_mesh_is_sampled_in_pieces_at_full_density(tmp_path: Path) -> None:
+    """Two planes 3 cm apart, 100 m² each, with a sampling budget of 20,000 points at once: sampled in
+    pieces, the figures are the analytic 3 cm, as with one sample of all 1 M points. One capped sample of
+    20,000 (200 per m², points ~3.5 cm apart) read 4.8 cm here: its spacing adds to every distance."""
+    gt, pred = _grid(tmp_path / "gt.ply", 10, 0.5, 0.0), _grid(tmp_path / "pred.ply", 10, 0.5, 0.03)
+    pieces = evaluate_mesh(pred, gt, MeshEvalOptions(crop_margin=0.1, max_points=20_000))
+    whole = evaluate_mesh(pred, gt, MeshEvalOptions(crop_margin=0.1))
+    for res in (pieces, whole):
+        assert res.accuracy == pytest.approx(0.03, abs=0.002)
+        assert res.completeness == pytest.approx(0.03, abs=0.002)
+        assert res.fscore == 100.0
+    # About one point per 2 cm voxel: each piece's down-sampling grid starts at its own corner, so the
+    # second pass merges a few neighbours (measured: 7 % fewer points than one sample's).
+    assert pieces.gt_points == pytest.approx(whole.gt_points, rel=0.12)
+    assert any("pieces" in note for note in pieces.notes) and not whole.notes
+
+
 def test_prediction_missing_half(tmp_path: Path) -> None:
     """GT 10 m × 2 m, prediction only its first 5 m: GT points beyond lie (x − 5) m away, clamped at 2 m, so
     completeness ≈ ½·0 + ½·(∫₀² x dx + 3·2)/5 = 0.8 m and recall ≈ ½ + ½·0.1/5 = 51 %."""

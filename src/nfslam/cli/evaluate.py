@@ -169,7 +169,8 @@ def eval_mesh(
         int | None, typer.Option("--sample-points", help="Sample exactly this many points per mesh instead.")
     ] = None,
     max_points: Annotated[
-        int, typer.Option("--max-points", help="Most points sampled per mesh with --sample-density.")
+        int,
+        typer.Option("--max-points", help="Most points sampled at once (larger meshes: in down-sampled pieces)."),
     ] = 10_000_000,
     seed: Annotated[int, typer.Option("--seed", help="Seed of the uniform mesh sampler.")] = 0,
     markdown: MarkdownOpt = False,

@@ -2,8 +2,10 @@
 
 Steps (every threshold an option, defaults as in SHINE-Mapping's MaiCity evaluation):
 
-1. meshes are sampled uniformly (`sample_points_uniformly`, `sample_density` points per m² up to
-   `max_points`, or exactly `sample_points`); point clouds are used as they are;
+1. meshes are sampled uniformly (`sample_points_uniformly`, `sample_density` points per m², or exactly
+   `sample_points`); point clouds are used as they are. A mesh that needs more than `max_points` samples
+   is sampled in spatially sorted pieces of whole triangles, each voxel-down-sampled before the next is
+   drawn, so that memory stays bounded and the density is still the one asked for;
 2. the prediction is cropped to the ground truth's axis-aligned bounding box, enlarged by `crop_margin`
    on every axis (SHINE pads only z, by the voxel size; a margin on all axes is the same for real maps and
    lets analytic tests with flat ground truth work);
@@ -56,7 +58,7 @@ class MeshEvalOptions:
     crop_margin: float = 0.02
     sample_density: float = 10_000.0  # points per m² of mesh surface (4 per 2 cm voxel face)
     sample_points: int | None = None  # exact count per mesh; overrides the density
-    max_points: int = 10_000_000  # SHINE's fixed sample count, used here as a ceiling
+    max_points: int = 10_000_000  # SHINE's fixed sample count, here the most points sampled at once
     seed: int = 0  # Open3D's sampler is random; fixed so that reruns give the same figures
 
     def check(self) -> None:
@@ -67,6 +69,8 @@ class MeshEvalOptions:
             raise InputError(None, "voxel, crop margin must be ≥ 0 and the sample density > 0")
         if self.sample_points is not None and self.sample_points <= 0:
             raise InputError(None, "sample-points must be positive")
+        if self.max_points <= 0:
+            raise InputError(None, "max-points must be positive")
 
 
 @dataclass
@@ -157,10 +161,49 @@ def _check_file(path: Path) -> None:
 
 
 def sample_count(area: float, options: MeshEvalOptions) -> int:
-    """How many points to sample on a mesh of `area` m²."""
+    """How many points to sample on a mesh of `area` m² (in pieces when more than `max_points`)."""
     if options.sample_points is not None:
         return int(options.sample_points)
-    return int(max(1, min(options.max_points, math.ceil(area * options.sample_density))))
+    return int(max(1, math.ceil(area * options.sample_density)))
+
+
+def _sample_mesh(mesh: open3d.geometry.TriangleMesh, area: float, options: MeshEvalOptions, seed: int) -> np.ndarray:
+    """Uniform samples at the protocol's density, in pieces when they would not fit in `max_points`.
+
+    Why pieces: one capped sample of a large map thins it without saying so. The simulated town's ground
+    truth (28,000 m²) got 357 points per m² from a 10 M cap, 5.3 cm apart, and that spacing added itself to
+    every nearest-neighbour distance. Pieces are runs of whole triangles sorted by a 10 m grid cell of their
+    centroid, so that each piece is compact and its 2 cm down-sampling leaves about one point per voxel; the
+    union is down-sampled again with everything else (step 3), merging the voxels pieces share.
+    """
+    import open3d as o3d
+
+    total = sample_count(area, options)
+    if total <= options.max_points or options.sample_points is not None:
+        o3d.utility.random.seed(seed)
+        return np.asarray(mesh.sample_points_uniformly(number_of_points=total).points)
+    vertices = np.asarray(mesh.vertices)
+    triangles = np.asarray(mesh.triangles)
+    corners = vertices[triangles]  # (T, 3, 3)
+    tri_area = 0.5 * np.linalg.norm(np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0]), axis=1)
+    cell = np.floor(corners.mean(axis=1) / 10.0).astype(np.int64)
+    order = np.lexsort((cell[:, 2], cell[:, 1], cell[:, 0]))
+    piece_area = options.max_points / options.sample_density
+    before = np.cumsum(tri_area[order]) - tri_area[order]  # area ahead of each triangle in the order
+    piece = (before // piece_area).astype(np.int64)
+    bounds = np.flatnonzero(np.diff(piece)) + 1
+    parts = []
+    for k, idx in enumerate(np.split(order, bounds)):
+        count = int(math.ceil(float(tri_area[idx].sum()) * options.sample_density))
+        if count == 0:
+            continue
+        sub = o3d.geometry.TriangleMesh(mesh.vertices, o3d.utility.Vector3iVector(triangles[idx]))
+        o3d.utility.random.seed(seed + 7919 * (k + 1))
+        pcd = sub.sample_points_uniformly(number_of_points=count)
+        if options.voxel > 0:
+            pcd = pcd.voxel_down_sample(options.voxel)
+        parts.append(np.asarray(pcd.points))
+    return np.concatenate(parts)
 
 
 def load_geometry(path: Path, options: MeshEvalOptions, seed_offset: int = 0) -> Geometry:
@@ -181,9 +224,8 @@ def load_geometry(path: Path, options: MeshEvalOptions, seed_offset: int = 0) ->
             raise InputError(path, "mesh has NaN or infinite vertices")
         if area <= 0:
             raise InputError(path, "mesh has zero surface area")
-        o3d.utility.random.seed(options.seed + seed_offset)
-        pcd = mesh.sample_points_uniformly(number_of_points=sample_count(area, options))
-        return Geometry(path, "mesh", np.asarray(pcd.points), len(mesh.vertices), len(mesh.triangles), area)
+        points = _sample_mesh(mesh, area, options, options.seed + seed_offset)
+        return Geometry(path, "mesh", points, len(mesh.vertices), len(mesh.triangles), area)
     with _quiet_native_output():
         pcd = o3d.io.read_point_cloud(str(path))
     points = np.asarray(pcd.points)
@@ -268,7 +310,8 @@ def evaluate_geometries(g_pred: Geometry, g_gt: Geometry, options: MeshEvalOptio
         if g.kind == "mesh" and o.sample_points is None and g.area is not None:
             wanted = math.ceil(g.area * o.sample_density)
             if wanted > o.max_points:
-                notes.append(f"{g.path.name}: sampled {o.max_points} points (density cap; {wanted} wanted)")
+                pieces = math.ceil(wanted / o.max_points)
+                notes.append(f"{g.path.name}: {wanted:,} points sampled in about {pieces} pieces of ≤ {o.max_points:,}")
     if figures["accuracy"] != figures["accuracy"]:
         notes.append(f"every predicted point is farther than {o.acc_trunc} m from the ground truth")
     return MeshResult(
