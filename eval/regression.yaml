@@ -1,18 +1,23 @@
-# CI regression bounds for `nfslam run` (SLAM, the `tiny` preset), set from measured values with a margin.
+# CI regression bounds for `nfslam run` (SLAM), set from measured values with a margin.
 # tests/test_regression.py runs the pipeline on each sequence, evaluates it with the harness and fails
 # when a figure exceeds its bound. Measured with `pytest -s tests/test_regression.py` (deterministic):
-#   sim_tiny:   ATE 0.0104 m (KISS-ICP: 0.079 m), mesh Chamfer-L1 0.131 m, F-score 44.8 % (vs gt_mesh.ply,
-#               sampled at 400 points per m²: at 2500 the evaluation took 230 s of the suite for 0.123 m)
-#   kitti_tiny: ATE 0.0223 m against the SemanticKITTI poses (KISS-ICP: 0.031 m, ICP: 0.132 m)
-# Bounds are about twice the measured figure: other CPUs and library builds round differently.
+#   sim_tiny 0:25 (tiny preset):     ATE 0.0124 m, mesh Chamfer-L1 0.152 m, F-score 44.3 % (vs gt_mesh.ply,
+#                                    sampled at 400 points per m²; the ground truth is what all 40 frames saw)
+#   kitti_tiny 0:25 (kitti preset):  ATE 0.0142 m against the SemanticKITTI poses (KISS-ICP: 0.031 m,
+#                                    ICP: 0.132 m; the tiny preset: 0.0243 m in 1.6x the time)
+# Session 8 shortened sim_tiny from 40 frames (ATE 0.0104 m, C-L1 0.131 m) and moved KITTI to its own
+# preset, to keep the suite under 10 minutes when the machine runs slow (9:49 at its slowest before).
+# Bounds are about twice the measured figure (the Chamfer-L1 1.6x): other CPUs and builds round differently.
 sim_tiny:
-  frames: "0:40"
+  preset: tiny
+  frames: "0:25"
   ate_m: 0.03
-  chamfer_l1_m: 0.2
+  chamfer_l1_m: 0.25
 kitti_tiny:
+  preset: kitti
   frames: "0:25"
   pose_source: semantickitti
-  ate_m: 0.045
+  ate_m: 0.03
 # Semantic mapping (tests/test_semantics.py): `nfslam run --poses gt --semantics --mesh`, then
 # `nfslam eval-mesh --semantics`; the mesh's mean IoU must exceed the bound (measured, with margin).
 # Measured with `pytest -s tests/test_semantics.py` (deterministic on CPU; one-hot, cross-entropy):
