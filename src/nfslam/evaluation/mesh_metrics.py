@@ -308,7 +308,7 @@ def evaluate_geometries(g_pred: Geometry, g_gt: Geometry, options: MeshEvalOptio
     notes = []
     for g in (g_pred, g_gt):
         if g.kind == "mesh" and o.sample_points is None and g.area is not None:
-            wanted = math.ceil(g.area * o.sample_density)
+            wanted = sample_count(g.area, o)
             if wanted > o.max_points:
                 pieces = math.ceil(wanted / o.max_points)
                 notes.append(f"{g.path.name}: {wanted:,} points sampled in about {pieces} pieces of ≤ {o.max_points:,}")
