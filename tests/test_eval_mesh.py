@@ -82,9 +82,8 @@ def test_large_mesh_is_sampled_in_pieces_at_full_density(tmp_path: Path) -> None
         assert res.accuracy == pytest.approx(0.03, abs=0.002)
         assert res.completeness == pytest.approx(0.03, abs=0.002)
         assert res.fscore == 100.0
-    # About one point per 2 cm voxel: each piece's down-sampling grid starts at its own corner, so the
-    # second pass merges a few neighbours (measured: 7 % fewer points than one sample's).
-    assert pieces.gt_points == pytest.approx(whole.gt_points, rel=0.12)
+    # About one point per 2 cm voxel, the same count either way: all pieces share one voxel grid.
+    assert pieces.gt_points == pytest.approx(whole.gt_points, rel=0.01)
     assert any("pieces" in note for note in pieces.notes) and not whole.notes
 
 

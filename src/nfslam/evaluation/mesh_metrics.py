@@ -9,7 +9,8 @@ Steps (every threshold an option, defaults as in SHINE-Mapping's MaiCity evaluat
 2. the prediction is cropped to the ground truth's axis-aligned bounding box, enlarged by `crop_margin`
    on every axis (SHINE pads only z, by the voxel size; a margin on all axes is the same for real maps and
    lets analytic tests with flat ground truth work);
-3. both sides are voxel-down-sampled to `voxel` (2 cm), so that dense and sparse regions weigh alike;
+3. both sides are voxel-down-sampled to `voxel` (2 cm; the mean point per voxel, voxels counted from the
+   origin), so that dense and sparse regions weigh alike;
 4. nearest-neighbour distances both ways with Open3D's batched `compute_point_cloud_distance`:
    `d_pred` (each predicted point to the ground truth) and `d_gt` (each ground-truth point to the
    prediction);
@@ -174,7 +175,7 @@ def _sample_mesh(mesh: open3d.geometry.TriangleMesh, area: float, options: MeshE
     truth (28,000 m²) got 357 points per m² from a 10 M cap, 5.3 cm apart, and that spacing added itself to
     every nearest-neighbour distance. Pieces are runs of whole triangles sorted by a 10 m grid cell of their
     centroid, so that each piece is compact and its 2 cm down-sampling leaves about one point per voxel; the
-    union is down-sampled again with everything else (step 3), merging the voxels pieces share.
+    union is down-sampled again with everything else (step 3), merging the voxels that pieces share.
     """
     import open3d as o3d
 
@@ -199,11 +200,25 @@ def _sample_mesh(mesh: open3d.geometry.TriangleMesh, area: float, options: MeshE
             continue
         sub = o3d.geometry.TriangleMesh(mesh.vertices, o3d.utility.Vector3iVector(triangles[idx]))
         o3d.utility.random.seed(seed + 7919 * (k + 1))
-        pcd = sub.sample_points_uniformly(number_of_points=count)
-        if options.voxel > 0:
-            pcd = pcd.voxel_down_sample(options.voxel)
-        parts.append(np.asarray(pcd.points))
+        parts.append(downsample(np.asarray(sub.sample_points_uniformly(number_of_points=count).points), options.voxel))
     return np.concatenate(parts)
+
+
+def downsample(points: np.ndarray, voxel: float) -> np.ndarray:
+    """The mean point of each occupied `voxel` (step 3), through the project's batched
+    `geometry.voxel_downsample` rather than Open3D's `voxel_down_sample`: the same reduction, but Open3D's
+    hash map took 58.8 s for 10 M points of a plane (5.3 s for 2 M) and this 1.6 s. Voxels are counted from
+    the origin, so pieces of one mesh share a grid."""
+    import torch
+
+    from nfslam.geometry import voxel_downsample
+    from nfslam.geometry.voxel import COORD_LIMIT
+
+    if voxel <= 0 or len(points) == 0:
+        return points
+    if np.abs(points).max() / voxel > COORD_LIMIT:
+        raise InputError(None, f"points lie farther than {COORD_LIMIT} voxels of {voxel} m from the origin")
+    return voxel_downsample(torch.from_numpy(np.ascontiguousarray(points, dtype=np.float64)), voxel).numpy()
 
 
 def load_geometry(path: Path, options: MeshEvalOptions, seed_offset: int = 0) -> Geometry:
@@ -259,8 +274,8 @@ def evaluate_points(
         pred_pcd = pred_pcd.crop(box)
     cropped = n_before - len(pred_pcd.points)
     if o.voxel > 0:
-        pred_pcd = pred_pcd.voxel_down_sample(o.voxel)
-        gt_pcd = gt_pcd.voxel_down_sample(o.voxel)
+        pred_pcd = _cloud(downsample(np.asarray(pred_pcd.points), o.voxel))
+        gt_pcd = _cloud(downsample(np.asarray(gt_pcd.points), o.voxel))
     if len(pred_pcd.points) == 0:
         return {"empty": True, "cropped": cropped}, np.empty(0), np.empty((0, 3))
 
