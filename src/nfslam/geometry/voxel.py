@@ -66,7 +66,9 @@ def merge_sorted(
     """Merge two sorted, disjoint key arrays (with rows of values alongside, or None) in O(len(a) + len(b)).
 
     Re-sorting the whole table each frame would cost O(V log V) for a handful of new voxels; instead each
-    new key's final slot is its insertion point in `a` plus its rank in `b`, and `a` fills the rest.
+    new key's final slot is its insertion point in `a` plus its rank in `b`, and `a` fills the rest, in
+    order (`masked_scatter_`: 1.2-1.7x faster than assigning through the boolean mask, which first lists
+    the mask's positions; 300 k keys, 2 CPU cores).
     """
     n = a_keys.numel() + b_keys.numel()
     slot_b = torch.searchsorted(a_keys, b_keys) + torch.arange(b_keys.numel(), device=b_keys.device)
@@ -74,12 +76,12 @@ def merge_sorted(
     is_a[slot_b] = False
     keys = torch.empty(n, dtype=a_keys.dtype, device=a_keys.device)
     keys[slot_b] = b_keys
-    keys[is_a] = a_keys
+    keys.masked_scatter_(is_a, a_keys)
     if a_vals is None or b_vals is None:
         return keys, None
     vals = torch.empty((n, *a_vals.shape[1:]), dtype=a_vals.dtype, device=a_vals.device)
     vals[slot_b] = b_vals
-    vals[is_a] = a_vals
+    vals.masked_scatter_(is_a[(...,) + (None,) * (a_vals.dim() - 1)].expand_as(vals), a_vals)
     return keys, vals
 
 

@@ -310,12 +310,18 @@ class Mapper:
                 rows, weights, found = self.field.lookup(samples, k)
             # Compact the touched rows without sorting: mark them in a table as long as the level's row
             # count, number the marks by a prefix sum. O(rows + S·8), several times faster than unique.
-            mark = torch.zeros(self.field.grids[k].num_corners + 1, dtype=torch.int32, device=self.device)
-            mark[rows[found].reshape(-1)] = 1
+            # Unallocated samples point at a sentinel slot past the last row instead of being masked out
+            # (a boolean gather and a masked scatter cost twice the plain ones); the sentinel is unmarked
+            # again, so it maps to the last touched row, which their zero weights never read.
+            sentinel = self.field.grids[k].num_corners
+            flat = torch.where(found[:, None], rows, sentinel).reshape(-1).long()
+            mark = torch.zeros(sentinel + 1, dtype=torch.int32, device=self.device)
+            mark.index_fill_(0, flat, 1)
+            mark[sentinel] = 0
             unique = torch.nonzero(mark).squeeze(1)
-            remap = torch.cumsum(mark, 0, dtype=torch.int32) - 1
-            local = torch.where(found[:, None], remap[rows], torch.zeros((), dtype=torch.int32, device=self.device))
-            out.append(_LevelData(rows=unique, local=local.long(), weights=weights, found=found.float()))
+            remap = (torch.cumsum(mark, 0, dtype=torch.int32) - 1).clamp_(min=0).long()
+            local = remap.index_select(0, flat).view(rows.shape)
+            out.append(_LevelData(rows=unique, local=local, weights=weights, found=found.float()))
         return out
 
     def _active_levels(self, iteration: int) -> int:
