@@ -26,6 +26,7 @@ from rich.console import Console
 from rich.table import Table
 
 from nfslam.datasets import open_sequence
+from nfslam.geometry import transform_points
 from nfslam.pipeline import Pipeline
 from nfslam.runconfig import load_run_config
 from nfslam.tracking import FieldOdometry
@@ -34,7 +35,7 @@ console = Console()
 
 
 def _median_sdf(pipe: Pipeline, points: np.ndarray, pose: np.ndarray) -> float:
-    world = torch.as_tensor(points @ pose[:3, :3].T + pose[:3, 3], dtype=torch.float32)
+    world = transform_points(torch.as_tensor(pose), torch.as_tensor(points, dtype=torch.float64)).float()
     with torch.no_grad():
         sdf, valid = pipe.field.sdf(world)
     near = sdf[valid & (sdf.abs() < 0.3)]

@@ -1,7 +1,7 @@
 """What `nfslam compare` needs beyond the CLI: a runner per method and the Table-I-style table.
 
 Rows are methods, column groups are sequences (ATE m, ATE %), plus fps; the best value of each column is
-bold, as in the paper's Table I.
+bold, as in the paper's Table I. It prints through `evaluation.tables`, as `eval-ate` does.
 """
 
 from __future__ import annotations
@@ -9,10 +9,8 @@ from __future__ import annotations
 from collections.abc import Callable
 from pathlib import Path
 
-from rich.table import Table
-from rich.text import Text
-
 from nfslam.datasets import Sequence
+from nfslam.evaluation.tables import EMPHASIS, Column
 from nfslam.results import Run
 
 Runner = Callable[[Sequence, Path, tuple[int, int], Callable[[int], None]], Path]
@@ -59,50 +57,31 @@ def evaluate_for_compare(run: Run, sequence: Sequence) -> dict[str, float | None
     return {"ate": result.ate["rmse"], "ate_pct": result.ate_percent, "fps": run.fps()}
 
 
-def _fmt(value: float | None, digits: int) -> str:
-    return "–" if value is None else f"{value:.{digits}f}"
-
-
-def compare_table(
-    results: dict[tuple[str, str], dict[str, float | None]],
-    methods: list[str],
-    sequences: list[str],
-    markdown: bool = False,
-) -> Table | str:
-    """One row per method; per sequence ATE [m] and ATE [%]; mean fps. Lowest ATE / highest fps in bold."""
-    columns: list[tuple[str, Callable[[str], float | None], int, bool]] = []
+def compare_rows(
+    results: dict[tuple[str, str], dict[str, float | None]], methods: list[str], sequences: list[str]
+) -> tuple[list[dict], list[Column]]:
+    """Rows (one per method: per sequence ATE [m] and ATE [%], mean fps) and their columns, for
+    `evaluation.tables.render`; the lowest ATE and the highest fps of each column are emphasised."""
+    columns = [Column("method", "Method", numeric=False)]
     for s in sequences:
-        columns.append((f"{s} ATE [m]", lambda m, s=s: results.get((m, s), {}).get("ate"), 3, False))
-        columns.append((f"{s} ATE [%]", lambda m, s=s: results.get((m, s), {}).get("ate_pct"), 2, False))
-
-    def mean_fps(m: str) -> float | None:
-        values = [results[(m, s)]["fps"] for s in sequences if (m, s) in results and results[(m, s)]["fps"]]
-        return sum(values) / len(values) if values else None
-
-    columns.append(("fps", mean_fps, 1, True))
+        columns += [Column(f"{s}/ate", f"{s}\nATE [m]", "{:.3f}"), Column(f"{s}/ate_pct", f"{s}\nATE [%]", "{:.2f}")]
+    columns.append(Column("fps", "fps", "{:.1f}"))
     shown = [m for m in methods if any((m, s) in results for s in sequences)] or methods
-    cells: dict[str, list[str]] = {m: [] for m in shown}
-    bold: dict[str, list[bool]] = {m: [] for m in shown}
-    for _, get, digits, higher_better in columns:
-        values = {m: get(m) for m in shown}
-        present = [v for v in values.values() if v is not None]
-        best = (max if higher_better else min)(present) if present else None
-        for m in shown:
-            cells[m].append(_fmt(values[m], digits))
-            bold[m].append(best is not None and values[m] is not None and len(present) > 1 and values[m] == best)
-
-    headers = ["Method"] + [c[0] for c in columns]
-    if markdown:
-        lines = ["| " + " | ".join(headers) + " |", "|" + "|".join(["---"] + ["---:"] * len(columns)) + "|"]
-        for m in shown:
-            row = [f"**{c}**" if b else c for c, b in zip(cells[m], bold[m], strict=True)]
-            lines.append("| " + " | ".join([m, *row]) + " |")
-        return "\n".join(lines)
-    table = Table(title="ATE after SE(3) alignment")
-    table.add_column("Method", style="bold")
-    for h in headers[1:]:
-        # Text, not markup: "[m]" is a unit; one line per word group reads like the paper's grouped header
-        table.add_column(Text(h.replace(" ATE", "\nATE")), justify="right")
+    rows = []
     for m in shown:
-        table.add_row(m, *[f"[bold]{c}[/]" if b else c for c, b in zip(cells[m], bold[m], strict=True)])
-    return table
+        row: dict = {"method": m}
+        for s in sequences:
+            got = results.get((m, s), {})
+            row[f"{s}/ate"], row[f"{s}/ate_pct"] = got.get("ate"), got.get("ate_pct")
+        fps = [results[(m, s)]["fps"] for s in sequences if (m, s) in results and results[(m, s)]["fps"]]
+        row["fps"] = sum(fps) / len(fps) if fps else None  # type: ignore[arg-type]
+        rows.append(row)
+    for c in columns[1:]:
+        present = [r[c.key] for r in rows if r[c.key] is not None]
+        if len(present) < 2:
+            continue
+        best = (max if c.key == "fps" else min)(present)
+        for r in rows:
+            if r[c.key] == best:
+                r.setdefault(EMPHASIS, set()).add(c.key)
+    return rows, columns

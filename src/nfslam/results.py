@@ -449,6 +449,15 @@ def find_runs(path: Path) -> list[Path]:
     return sorted(p.parent for p in path.rglob(RUN_FILE) if p.is_file())
 
 
+def runs_in(folder: Path) -> list[Path]:
+    """`find_runs` for a folder the user named as holding runs: an InputError naming it when it holds none
+    (what eval-ate and eval-mesh say alike for a folder)."""
+    runs = find_runs(folder)
+    if not runs:
+        raise InputError(folder, f"holds no run directory (no {RUN_FILE} found in it or below it)")
+    return runs
+
+
 @contextlib.contextmanager
 def _locked(folder: Path) -> Iterator[None]:
     """An advisory lock on the run folder itself (no lock file left behind), so that eval-ate and

@@ -12,15 +12,18 @@ from nfslam.cli import app
 from nfslam.cli.console import console, err_console
 from nfslam.cli.options import (
     CalibOpt,
+    CsvOpt,
     DatasetOpt,
     GtPosesOpt,
+    MarkdownOpt,
     PoseSourceOpt,
     RootOpt,
     VerticalCorrectionOpt,
     open_from_cli,
     parse_frames,
+    table_style,
 )
-from nfslam.comparison import compare_table, evaluate_for_compare, method_runner
+from nfslam.comparison import compare_rows, evaluate_for_compare, method_runner
 from nfslam.errors import InputError
 from nfslam.results import Run, run_dir_name
 
@@ -41,13 +44,17 @@ def compare(
     baseline_config: Annotated[
         Path | None, typer.Option("--baseline-config", help="Baseline parameters (default configs/baselines.yaml).")
     ] = None,
-    markdown: Annotated[bool, typer.Option("--markdown", help="Print the table as Markdown.")] = False,
+    markdown: MarkdownOpt = False,
+    csv: CsvOpt = False,
     pose_source: PoseSourceOpt = None,
     vertical_correction: VerticalCorrectionOpt = None,
     gt_poses: GtPosesOpt = None,
     calib: CalibOpt = None,
 ) -> None:
     """Run KISS-ICP, ICP (and nfslam) on sequences and compare their ATE in one table (the paper's Table I)."""
+    from nfslam.evaluation.tables import render
+
+    style = table_style(markdown, csv)
     methods = [m.strip() for m in baselines.split(",") if m.strip()]
     unknown = [m for m in methods if m not in METHODS]
     if unknown or not methods:
@@ -87,11 +94,8 @@ def compare(
 
     by_name = {s.name: s for s in sequences}
     results = {key: evaluate_for_compare(run, by_name[key[1]]) for key, run in runs.items()}
-    table = compare_table(results, methods, [s.name for s in sequences], markdown=markdown)
-    if markdown:
-        typer.echo(table)
-    else:
-        console.print(table)
+    rows, columns = compare_rows(results, methods, [s.name for s in sequences])
+    render(rows, columns, style, console, title="ATE after SE(3) alignment")
     if ran:
         err_console.print(f"ran: {', '.join(ran)}")
     if reused:

@@ -13,21 +13,14 @@ import typer
 
 from nfslam.cli import app
 from nfslam.cli.console import console, err_console
+from nfslam.cli.options import CsvOpt, MarkdownOpt, table_style
 from nfslam.errors import InputError
-
-
-def _style(markdown: bool, csv: bool) -> str:
-    if markdown and csv:
-        raise InputError(None, "give --markdown or --csv, not both")
-    return "markdown" if markdown else "csv" if csv else "rich"
 
 
 def _note(text: str) -> None:
     err_console.print(f"[dim]note:[/] {text}", highlight=False, soft_wrap=True)
 
 
-MarkdownOpt = Annotated[bool, typer.Option("--markdown", help="Print the table as Markdown instead.")]
-CsvOpt = Annotated[bool, typer.Option("--csv", help="Print the table as CSV (full precision) instead.")]
 SaveOpt = Annotated[
     bool, typer.Option("--save/--no-save", help="Write the figures into each run directory's metrics.json.")
 ]
@@ -83,9 +76,9 @@ def eval_ate(
     """Trajectory accuracy: ATE (after alignment), per-frame RPE and KITTI drift, via evo's metrics."""
     from nfslam.evaluation.ate import ALIGNMENTS, evaluate_pair, pair_from_files, pair_from_run
     from nfslam.evaluation.tables import ATE_COLUMNS, ate_row, render
-    from nfslam.results import Run, find_runs, write_metrics
+    from nfslam.results import Run, runs_in, write_metrics
 
-    style = _style(markdown, csv)
+    style = table_style(markdown, csv)
     if align not in ALIGNMENTS:
         raise InputError(None, f"--align '{align}' unknown (use one of {', '.join(ALIGNMENTS)})")
     if fmt not in ("auto", "kitti", "tum"):
@@ -102,10 +95,7 @@ def eval_ate(
             continue
         if not path.exists():
             raise InputError(path, "does not exist")
-        runs = find_runs(path)
-        if not runs:
-            raise InputError(path, "holds no run directory (no run.yaml found in it or below it)")
-        for run_dir in runs:
+        for run_dir in runs_in(path):
             pairs.append(pair_from_run(Run.load(run_dir), gt, fmt, allow_partial, max_diff))
 
     rows = []
@@ -207,9 +197,9 @@ def eval_mesh(
     )
     from nfslam.evaluation.mesh_metrics import save_errors as write_errors
     from nfslam.evaluation.tables import MESH_COLUMNS, mesh_row, render
-    from nfslam.results import MESH, Run, find_runs, write_metrics
+    from nfslam.results import MESH, Run, runs_in, write_metrics
 
-    style = _style(markdown, csv)
+    style = table_style(markdown, csv)
     options = MeshEvalOptions(
         voxel=voxel,
         acc_trunc=acc_trunc,
@@ -229,10 +219,7 @@ def eval_mesh(
     jobs: list[tuple[Path, Path, Path | None, str]] = []
     for pred in preds:
         if pred.is_dir():
-            runs = find_runs(pred)
-            if not runs:
-                raise InputError(pred, "holds no run directory (no run.yaml) and is not a mesh file")
-            for run_dir in runs:
+            for run_dir in runs_in(pred):
                 mesh = run_dir / MESH
                 if not mesh.is_file():
                     raise InputError(run_dir, f"run directory holds no {MESH}")

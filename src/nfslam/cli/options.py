@@ -1,4 +1,5 @@
-"""CLI options shared by every command that opens a dataset (info, run, compare), defined once."""
+"""CLI options shared by every command that opens a dataset (info, run, compare) or prints a table (eval-ate,
+eval-mesh, compare), defined once."""
 
 from __future__ import annotations
 
@@ -8,6 +9,7 @@ from typing import Annotated
 import typer
 
 from nfslam.datasets import DATASETS, Sequence, open_sequence
+from nfslam.errors import InputError
 
 DatasetOpt = Annotated[
     str,
@@ -73,8 +75,6 @@ def parse_frames(text: str | None, n: int) -> tuple[int, int]:
     """`a:b` (Python slice semantics, negative counts from the end) → `[start, stop)` within `n` frames."""
     if text is None or text.strip() in ("", ":"):
         return 0, n
-    from nfslam.errors import InputError
-
     try:
         parts = [int(p) if p.strip() else None for p in text.split(":")]
     except ValueError:
@@ -85,3 +85,14 @@ def parse_frames(text: str | None, n: int) -> tuple[int, int]:
     if start >= stop:
         raise InputError(None, f"--frames '{text}' selects no frame of the sequence's {n}")
     return start, stop
+
+
+MarkdownOpt = Annotated[bool, typer.Option("--markdown", help="Print the table as Markdown instead.")]
+CsvOpt = Annotated[bool, typer.Option("--csv", help="Print the table as CSV (full precision) instead.")]
+
+
+def table_style(markdown: bool, csv: bool) -> str:
+    """The `evaluation.tables` style the two flags ask for."""
+    if markdown and csv:
+        raise InputError(None, "give --markdown or --csv, not both")
+    return "markdown" if markdown else "csv" if csv else "rich"

@@ -2,7 +2,9 @@
 spreadsheets and scripts.
 
 The rich and Markdown forms round the figures for reading; the CSV form keeps full precision (`repr` of
-the float), because it is what scripts compare against other tools.
+the float), because it is what scripts compare against other tools. A row may name cells to emphasise
+(`EMPHASIS`: the best value of a column, as papers print it), bold in rich and Markdown; a header may hold a
+line break, kept in rich and a space elsewhere.
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ from dataclasses import dataclass
 from typing import Any
 
 STYLES = ("rich", "markdown", "csv")
+EMPHASIS = "_bold"  # row key: the set of column keys whose cells are printed bold
 
 
 @dataclass(frozen=True)
@@ -51,14 +54,20 @@ def to_csv(rows: Iterable[dict], columns: list[Column]) -> str:
     return buf.getvalue()
 
 
+def _flat(header: str) -> str:
+    return header.replace("\n", " ")
+
+
 def to_markdown(rows: Iterable[dict], columns: list[Column]) -> str:
     """A GitHub-flavoured Markdown table, numbers right-aligned."""
     lines = [
-        "| " + " | ".join(c.header for c in columns) + " |",
+        "| " + " | ".join(_flat(c.header) for c in columns) + " |",
         "|" + "|".join("---:" if c.numeric else ":---" for c in columns) + "|",
     ]
     for row in rows:
+        bold = row.get(EMPHASIS, ())
         cells = [c.text(row.get(c.key)).replace("|", "\\|") for c in columns]
+        cells = [f"**{t}**" if c.key in bold else t for t, c in zip(cells, columns, strict=True)]
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 
@@ -73,7 +82,8 @@ def to_rich(rows: Iterable[dict], columns: list[Column], title: str | None = Non
     for c in columns:
         table.add_column(Text(c.header), justify="right" if c.numeric else "left", no_wrap=True)
     for row in rows:
-        table.add_row(*(Text(c.text(row.get(c.key))) for c in columns))
+        bold = row.get(EMPHASIS, ())
+        table.add_row(*(Text(c.text(row.get(c.key)), style="bold" if c.key in bold else "") for c in columns))
     return table
 
 

@@ -21,7 +21,7 @@ from typing import Protocol
 
 import torch
 
-from nfslam.geometry.transforms import se3_exp
+from nfslam.geometry.transforms import se3_exp, transform_points
 from nfslam.tracking.options import TrackingOptions
 
 
@@ -64,7 +64,7 @@ class Tracker:
         return [(min(i + 1, num_levels), n) for i, n in enumerate(schedule) if n > 0]
 
     def _residuals(self, points: torch.Tensor, pose: torch.Tensor, levels: int):
-        q = points @ pose[:3, :3].T.to(points.dtype) + pose[:3, 3].to(points.dtype)
+        q = transform_points(pose, points)
         sdf, valid = self.field.sdf(q, levels=levels)
         return q, sdf, valid
 
