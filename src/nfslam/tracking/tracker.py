@@ -22,7 +22,7 @@ from typing import Protocol
 import torch
 
 from nfslam.geometry.transforms import se3_exp, transform_points
-from nfslam.geometry.voxel import encode_keys
+from nfslam.geometry.voxel import voxel_keys
 from nfslam.tracking.options import TrackingOptions
 
 
@@ -135,11 +135,11 @@ class Tracker:
         """The points sorted by the key of the finest voxel they fall in at `pose`, the order of the grid's
         sorted keys. Every field evaluation binary-searches those keys; queries in key order reuse the
         cache lines of the previous search, and they stay nearly in order as the pose moves by centimetres:
-        tracking 129 -> 112 ms per KITTI scan (367 k finest voxels). The poses change by 1e-15 m (the
+        tracking 129 -> 112 ms per KITTI scan (367 k finest voxels). The poses change by 1e-14 m (the
         Gauss-Newton sums run in another order)."""
         cell = getattr(self.field, "voxel_sizes", [self.options.voxel_size])[-1]
-        coords = torch.floor(transform_points(pose, points) / cell).long()
-        return points[torch.argsort(encode_keys(coords))]
+        keys, _ = voxel_keys(transform_points(pose, points), cell)
+        return points[torch.argsort(keys)]
 
     def _stage_scale(self, stage: int) -> float:
         """Robust-kernel scale of schedule stage `stage`: from `kernel_scale_coarse` at the first stage down
