@@ -135,8 +135,8 @@ class Tracker:
         """The points sorted by the key of the finest voxel they fall in at `pose`, the order of the grid's
         sorted keys. Every field evaluation binary-searches those keys; queries in key order reuse the
         cache lines of the previous search, and they stay nearly in order as the pose moves by centimetres:
-        tracking 129 -> 112 ms per KITTI scan (367 k finest voxels). The poses change by 1e-14 m (the
-        Gauss-Newton sums run in another order)."""
+        about 10 % less tracking time per KITTI scan (eval/bench_tracking_speed.py). The poses change by
+        1e-14 m (the Gauss-Newton sums run in another order)."""
         cell = getattr(self.field, "voxel_sizes", [self.options.voxel_size])[-1]
         keys, _ = voxel_keys(transform_points(pose, points), cell)
         return points[torch.argsort(keys)]

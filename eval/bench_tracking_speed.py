@@ -1,0 +1,78 @@
+"""Tracking speed: milliseconds per scan with the scan's points in voxel-key order, as the tracker sorts
+them, against the same points in their random order.
+
+    python eval/bench_tracking_speed.py [--root KITTI] [--preset kitti] [--mapped 12] [--tracked 8] [--rounds 3]
+
+Runs SLAM on frames 0:`mapped` of a 64-beam sequence (KITTI 00 in ../shared/data by default), then tracks
+each of the next `tracked` scans from the last estimated pose, with both orders in turn, `rounds` times.
+Both orders run in one process and alternate, so that they see the same machine state: this machine's
+small kernels change speed by up to 1.5x from minute to minute, more than the difference measured here.
+Also printed: the largest difference between the two orders' poses (the Gauss-Newton sums run in another
+order, nothing else differs).
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+from rich.console import Console
+from rich.table import Table
+
+from nfslam.datasets import open_sequence
+from nfslam.pipeline import Pipeline
+from nfslam.runconfig import load_run_config
+
+ROOT = Path(__file__).resolve().parents[1]
+KITTI_TINY = ROOT / ".." / "shared" / "data" / "kitti00_tiny"
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--root", type=Path, default=KITTI_TINY)
+    parser.add_argument("--preset", default="kitti")
+    parser.add_argument("--mapped", type=int, default=12)
+    parser.add_argument("--tracked", type=int, default=8)
+    parser.add_argument("--rounds", type=int, default=3)
+    args = parser.parse_args(argv)
+
+    sequence = open_sequence("kitti", args.root, "00")
+    pipe = Pipeline(load_run_config(args.preset, {}), sequence, None)
+    for i in range(args.mapped):
+        pipe.step(i)
+    odometry = pipe.odometry
+    assert odometry is not None  # SLAM: no given poses
+    tracker = odometry.tracker
+    pose = torch.as_tensor(odometry.poses[-1])
+    frames = range(args.mapped, min(args.mapped + args.tracked, len(sequence)))
+    scans = [odometry.tracking_points(pipe.preprocess(sequence[i].points), i) for i in frames]
+    orders = {
+        "random (as subsampled)": scans,
+        "voxel-key (the tracker's)": [tracker._spatial_order(p, pose) for p in scans],
+    }
+    ms: dict[str, list[float]] = {name: [] for name in orders}
+    poses: dict[str, list[torch.Tensor]] = {}
+    for _ in range(args.rounds):
+        for name, points in orders.items():
+            start = time.perf_counter()
+            poses[name] = [tracker._gauss_newton(p, pose)[0] for p in points]
+            ms[name].append((time.perf_counter() - start) * 1000.0 / len(points))
+    first, second = (poses[name] for name in orders)
+    diff = max(float((a[:3, 3] - b[:3, 3]).norm()) for a, b in zip(first, second, strict=True))
+
+    table = Table(title=f"Gauss-Newton tracking, ms per scan ({args.root.name}, {args.preset}, {len(scans)} scans)")
+    table.add_column("point order")
+    table.add_column("each round", justify="right")
+    table.add_column("median", justify="right")
+    for name, values in ms.items():
+        table.add_row(name, " / ".join(f"{v:.1f}" for v in values), f"{np.median(values):.1f}")
+    console = Console()
+    console.print(table)
+    console.print(f"finest voxels {pipe.field.num_voxels()[-1]:,}; largest pose difference {diff:.1e} m")
+
+
+if __name__ == "__main__":
+    main()
