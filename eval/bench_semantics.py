@@ -17,6 +17,7 @@ import argparse
 from pathlib import Path
 
 import numpy as np
+from bench_mapping import KITTI_TINY  # eval/ is on the path: these run as eval/NAME.py
 from rich.console import Console
 from rich.table import Table
 
@@ -24,9 +25,6 @@ from nfslam.datasets import open_sequence
 from nfslam.field import NeuralField
 from nfslam.pipeline import Pipeline
 from nfslam.runconfig import load_run_config
-
-ROOT = Path(__file__).resolve().parents[1]
-KITTI_TINY = ROOT / ".." / "shared" / "data" / "kitti00_tiny"
 
 
 def mlp_bytes(in_dim: int, hidden: int, layers: int, out_dim: int) -> int:

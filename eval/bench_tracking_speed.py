@@ -19,15 +19,13 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from bench_mapping import KITTI_TINY  # eval/ is on the path: these run as eval/NAME.py
 from rich.console import Console
 from rich.table import Table
 
 from nfslam.datasets import open_sequence
 from nfslam.pipeline import Pipeline
 from nfslam.runconfig import load_run_config
-
-ROOT = Path(__file__).resolve().parents[1]
-KITTI_TINY = ROOT / ".." / "shared" / "data" / "kitti00_tiny"
 
 
 def main(argv: list[str] | None = None) -> None:
