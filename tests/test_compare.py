@@ -42,3 +42,19 @@ def test_compare_on_kitti_tiny(kitti_tiny: Path, tmp_path: Path) -> None:
 def test_compare_rejects_unknown_method(kitti_tiny: Path, tmp_path: Path) -> None:
     result = run_cli("compare", "--root", kitti_tiny, "--baselines", "kiss-icp,loam", "-o", tmp_path)
     assert result.returncode == 2 and "unknown method 'loam'" in result.stderr
+
+
+def test_compare_reruns_nfslam_made_with_another_preset(kitti_tiny: Path, tmp_path: Path) -> None:
+    import yaml
+
+    out = tmp_path / "results"
+    args = ["compare", "--root", kitti_tiny, "-b", "nfslam", "--frames", "0:3", "-o", out]
+    iters = lambda: yaml.safe_load((out / "kitti-00-nfslam" / "run.yaml").read_text())["config"]["mapping"]["iters"]  # noqa: E731
+    first = run_cli(*args, "-c", "fast")
+    assert first.returncode == 0, first.stderr
+    assert "ran: nfslam on kitti-00" in first.stderr and iters() == 15  # configs/fast.yaml
+    same = run_cli(*args, "-c", "fast")
+    assert same.returncode == 0 and "reused existing runs" in same.stderr, same.stderr
+    default = run_cli(*args)  # KITTI's default preset, kitti: 30 iterations
+    assert default.returncode == 0 and "ran: nfslam on kitti-00" in default.stderr, default.stderr
+    assert iters() == 30

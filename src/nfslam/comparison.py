@@ -8,16 +8,23 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from nfslam.datasets import Sequence
 from nfslam.evaluation.tables import EMPHASIS, Column
 from nfslam.results import Run
 
+if TYPE_CHECKING:
+    from nfslam.runconfig import RunConfig
+
 Runner = Callable[[Sequence, Path, tuple[int, int], Callable[[int], None]], Path]
 
 
-def method_runner(method: str, baseline_config: Path | None = None) -> Runner | str:
-    """A function that runs `method` into a run directory, or the reason it cannot run here."""
+def method_runner(
+    method: str, baseline_config: Path | None = None, slam_config: RunConfig | None = None
+) -> Runner | str:
+    """A function that runs `method` into a run directory, or the reason it cannot run here; nfslam runs
+    with `slam_config` (default: the dataset's default preset)."""
     from nfslam.baselines import BASELINES, load_baseline_settings, run_baseline
 
     if method in BASELINES:
@@ -28,15 +35,15 @@ def method_runner(method: str, baseline_config: Path | None = None) -> Runner | 
 
         return run
     if method == "nfslam":
-        return _nfslam_runner()
+        return _nfslam_runner(slam_config)
     return f"unknown method '{method}'"
 
 
-def _nfslam_runner() -> Runner:
+def _nfslam_runner(config: RunConfig | None) -> Runner:
     from nfslam.runner import run_slam
 
     def run(sequence: Sequence, run_dir: Path, frames: tuple[int, int], on_frame: Callable[[int], None]) -> Path:
-        return run_slam(sequence, run_dir, frames=frames, on_frame=on_frame, overwrite=True)
+        return run_slam(sequence, run_dir, frames=frames, on_frame=on_frame, overwrite=True, config=config)
 
     return run
 

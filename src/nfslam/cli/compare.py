@@ -12,6 +12,7 @@ from nfslam.cli import app
 from nfslam.cli.console import console, err_console
 from nfslam.cli.options import (
     CalibOpt,
+    ConfigOpt,
     CsvOpt,
     DatasetOpt,
     GtPosesOpt,
@@ -44,6 +45,7 @@ def compare(
     baseline_config: Annotated[
         Path | None, typer.Option("--baseline-config", help="Baseline parameters (default configs/baselines.yaml).")
     ] = None,
+    config: ConfigOpt = None,
     markdown: MarkdownOpt = False,
     csv: CsvOpt = False,
     pose_source: PoseSourceOpt = None,
@@ -51,8 +53,14 @@ def compare(
     gt_poses: GtPosesOpt = None,
     calib: CalibOpt = None,
 ) -> None:
-    """Run KISS-ICP, ICP (and nfslam) on sequences and compare their ATE in one table (the paper's Table I)."""
+    """Run KISS-ICP, ICP (and nfslam) on sequences and compare their ATE in one table (the paper's Table I).
+
+    An existing nfslam run is reused only if it was made with the preset asked for now (`--config`, or the
+    dataset's default), so that the table never shows one preset's figures under another's name."""
     from nfslam.evaluation.tables import render
+    from nfslam.results import to_plain
+    from nfslam.runconfig import config_dict, load_run_config
+    from nfslam.runner import default_preset
 
     style = table_style(markdown, csv)
     methods = [m.strip() for m in baselines.split(",") if m.strip()]
@@ -76,14 +84,16 @@ def compare(
     ) as progress:
         for sequence in sequences:
             span = parse_frames(frames, len(sequence))
+            slam_config = load_run_config(config or default_preset(sequence)) if "nfslam" in methods else None
             for method in methods:
                 run_dir = output / run_dir_name(sequence, method)
                 label = f"{method} on {sequence.name}"
-                if not rerun and _complete(run_dir, span):
+                wanted = to_plain(config_dict(slam_config)) if method == "nfslam" and slam_config else None
+                if not rerun and _complete(run_dir, span, wanted):
                     reused.append(label)
                     runs[(method, sequence.name)] = Run.load(run_dir)
                     continue
-                runner = method_runner(method, baseline_config)
+                runner = method_runner(method, baseline_config, slam_config)
                 if isinstance(runner, str):
                     failed[label] = runner
                     continue
@@ -104,8 +114,9 @@ def compare(
         err_console.print(f"[yellow]could not run[/] {label}: {why}")
 
 
-def _complete(run_dir: Path, span: tuple[int, int]) -> bool:
-    """A finished run over the same frames exists (anything else is run again)."""
+def _complete(run_dir: Path, span: tuple[int, int], config: dict | None = None) -> bool:
+    """A finished run over the same frames (and, given `config`, made with that configuration) exists;
+    anything else is run again."""
     try:
         run = Run.load(run_dir)
     except InputError:
@@ -114,4 +125,5 @@ def _complete(run_dir: Path, span: tuple[int, int]) -> bool:
         run.info.get("status") == "complete"
         and tuple(run.frames) == tuple(span)
         and len(run.poses) == span[1] - span[0]
+        and (config is None or run.info.get("config") == config)
     )

@@ -87,6 +87,15 @@ def parse_frames(text: str | None, n: int) -> tuple[int, int]:
     return start, stop
 
 
+ConfigOpt = Annotated[
+    str | None,
+    typer.Option(
+        "--config",
+        "-c",
+        help="nfslam preset: a name in configs/ (kitti, maicity, synthetic, tiny, paper, fast) or a YAML file. "
+        "Default: kitti for KITTI, maicity for MaiCity, synthetic otherwise.",
+    ),
+]
 MarkdownOpt = Annotated[bool, typer.Option("--markdown", help="Print the table as Markdown instead.")]
 CsvOpt = Annotated[bool, typer.Option("--csv", help="Print the table as CSV (full precision) instead.")]
 

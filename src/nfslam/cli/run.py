@@ -16,6 +16,7 @@ from nfslam.cli import app
 from nfslam.cli.console import console, err_console
 from nfslam.cli.options import (
     CalibOpt,
+    ConfigOpt,
     DatasetOpt,
     GtPosesOpt,
     PoseSourceOpt,
@@ -58,15 +59,7 @@ def run(
             "frame of the dataset's ground-truth file (as a run's poses_kitti.txt), one pose per scan.",
         ),
     ] = None,
-    config: Annotated[
-        str | None,
-        typer.Option(
-            "--config",
-            "-c",
-            help="Preset name in configs/ (kitti, maicity, synthetic, tiny, paper, fast) or a YAML file. "
-            "Default: kitti for KITTI, maicity for MaiCity, synthetic otherwise.",
-        ),
-    ] = None,
+    config: ConfigOpt = None,
     frames: Annotated[str | None, typer.Option("--frames", help="Frame range START:STOP (STOP excluded).")] = None,
     output: Annotated[Path, typer.Option("--output", "-o", help="Folder the run directory is created in.")] = Path(
         "results"
