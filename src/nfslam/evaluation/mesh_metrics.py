@@ -84,6 +84,17 @@ class Geometry:
     vertices: int
     triangles: int
     area: float | None = None
+    # The ground truth's side of step 3, kept per voxel size: `eval-mesh` compares several runs with one
+    # ground truth, which is down-sampled and handed to Open3D once (tens of millions of points for a town).
+    _evaluated: dict[float, tuple[np.ndarray, np.ndarray, Any]] = field(default_factory=dict, repr=False)
+
+    def evaluated(self, voxel: float) -> tuple[np.ndarray, np.ndarray, Any]:
+        """(bounding-box minimum, maximum, Open3D cloud of the points down-sampled to `voxel`); the box is
+        the full point set's (the crop of step 2)."""
+        if voxel not in self._evaluated:
+            lo, hi = self.points.min(axis=0), self.points.max(axis=0)
+            self._evaluated[voxel] = (lo, hi, _cloud(downsample(self.points, voxel)))
+        return self._evaluated[voxel]
 
 
 @dataclass
@@ -259,23 +270,18 @@ def _cloud(points: np.ndarray) -> open3d.geometry.PointCloud:
 
 
 def evaluate_points(
-    pred: np.ndarray, gt: np.ndarray, options: MeshEvalOptions | None = None
+    pred: np.ndarray, gt: Geometry, options: MeshEvalOptions | None = None
 ) -> tuple[dict[str, Any], np.ndarray, np.ndarray]:
-    """Steps 2–7 on raw point arrays: (figures, per-point d_pred, the evaluated predicted points)."""
-    import open3d as o3d
-
+    """Steps 2–7 on the predicted points and the ground truth: (figures, per-point d_pred, the evaluated
+    predicted points)."""
     o = options or MeshEvalOptions()
-    pred_pcd, gt_pcd = _cloud(pred), _cloud(gt)
-    n_before = len(pred_pcd.points)
-    if o.crop:
-        box = gt_pcd.get_axis_aligned_bounding_box()
-        margin = np.full(3, o.crop_margin)
-        box = o3d.geometry.AxisAlignedBoundingBox(box.get_min_bound() - margin, box.get_max_bound() + margin)
-        pred_pcd = pred_pcd.crop(box)
-    cropped = n_before - len(pred_pcd.points)
-    if o.voxel > 0:
-        pred_pcd = _cloud(downsample(np.asarray(pred_pcd.points), o.voxel))
-        gt_pcd = _cloud(downsample(np.asarray(gt_pcd.points), o.voxel))
+    lo, hi, gt_pcd = gt.evaluated(o.voxel)
+    pred = np.asarray(pred, dtype=np.float64)
+    n_before = len(pred)
+    if o.crop:  # inclusive on both sides, as Open3D's AxisAlignedBoundingBox crop
+        pred = pred[np.all((pred >= lo - o.crop_margin) & (pred <= hi + o.crop_margin), axis=1)]
+    cropped = n_before - len(pred)
+    pred_pcd = _cloud(downsample(pred, o.voxel))
     if len(pred_pcd.points) == 0:
         return {"empty": True, "cropped": cropped}, np.empty(0), np.empty((0, 3))
 
@@ -313,7 +319,7 @@ def evaluate_points(
 def evaluate_geometries(g_pred: Geometry, g_gt: Geometry, options: MeshEvalOptions | None = None) -> MeshResult:
     """The protocol on two loaded geometries (load the ground truth once to compare several predictions)."""
     o = options or MeshEvalOptions()
-    figures, d_pred, xyz = evaluate_points(g_pred.points, g_gt.points, o)
+    figures, d_pred, xyz = evaluate_points(g_pred.points, g_gt, o)
     if figures.get("empty"):
         raise InputError(
             g_pred.path,
