@@ -92,7 +92,8 @@ ConfigOpt = Annotated[
     typer.Option(
         "--config",
         "-c",
-        help="nfslam preset: a name in configs/ (kitti, maicity, synthetic, tiny, paper, fast) or a YAML file. "
+        help="nfslam preset: a name in configs/ (kitti, maicity, synthetic, synthetic-map, tiny, paper, fast) "
+        "or a YAML file. "
         "Default: kitti for KITTI, maicity for MaiCity, synthetic otherwise.",
     ),
 ]

@@ -8,8 +8,8 @@ from typing import Literal
 
 @dataclass
 class TrackingOptions:
-    # "gn": Gauss–Newton/Levenberg–Marquardt on the SDF residuals (Jacobian from the field's autograd
-    # gradient, as PIN-SLAM tracks); "gd": the paper's gradient descent (Adam) on the se(3) increment.
+    # "gn": Gauss–Newton/Levenberg–Marquardt on the SDF residuals (Jacobian from the field's gradient,
+    # `gradient` below, as PIN-SLAM tracks); "gd": the paper's gradient descent (Adam) on the se(3) increment.
     optimizer: Literal["gn", "gd"] = "gn"
     # Coarse-to-fine schedule: iterations with the 1, 2, ..., K coarsest levels active (paper: 20, 20, 40).
     schedule: list[int] = field(default_factory=lambda: [2, 2, 12])
