@@ -6,6 +6,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import torch
 
 from nfslam.datasets import open_sequence
 from nfslam.results import Run
@@ -21,9 +22,18 @@ SMALL = {
 }
 
 
-def test_resume_after_interrupt_gives_the_same_poses(sim_tiny: Path, tmp_path: Path) -> None:
+@pytest.mark.parametrize(
+    "device",
+    [
+        "cpu",
+        pytest.param(
+            "cuda", marks=pytest.mark.skipif(not torch.cuda.is_available(), reason="no CUDA device on this machine")
+        ),
+    ],
+)
+def test_resume_after_interrupt_gives_the_same_poses(sim_tiny: Path, tmp_path: Path, device: str) -> None:
     seq = open_sequence("kitti", sim_tiny, "00")
-    cfg = load_run_config("synthetic", SMALL)
+    cfg = load_run_config("synthetic", {**SMALL, "device": device})
     whole = run_pipeline(cfg, seq, tmp_path / "whole", (0, 6), "nfslam", checkpoint_every=3)
     assert whole.frames_done == 6
 
@@ -41,7 +51,8 @@ def test_resume_after_interrupt_gives_the_same_poses(sim_tiny: Path, tmp_path: P
     assert resumed.resumed_at == 3 and resumed.frames_done == 3
     a, b = Run.load(tmp_path / "whole"), Run.load(tmp_path / "killed")
     assert b.info["status"] == "complete" and not (tmp_path / "killed" / "checkpoint.pt").exists()
-    np.testing.assert_allclose(b.poses, a.poses, atol=1e-6)
+    # CUDA's atomic scatter-adds sum in no fixed order, so the two runs differ by rounding there
+    np.testing.assert_allclose(b.poses, a.poses, atol=1e-6 if device == "cpu" else 1e-3)
     assert list(b.timings["frame"]) == list(range(6))
 
 

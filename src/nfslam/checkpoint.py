@@ -36,8 +36,12 @@ def load_checkpoint(path: Path) -> dict[str, Any]:
     if not path.is_file():
         raise InputError(path, "no checkpoint to resume from (the run wrote none yet)")
     try:
-        # The file holds pickled nfslam objects (field, mapper, odometry) that this run itself wrote.
-        state = torch.load(path, map_location="cpu", weights_only=False)
+        # The file holds pickled nfslam objects (field, mapper, odometry) that this run itself wrote. Every
+        # tensor goes back to the device it was saved from: the objects remember their device, so moving
+        # their tensors to the CPU (map_location="cpu") broke a CUDA run's resume at the first look-up, and
+        # mapping them to the GPU would move the generators' states, which must stay CPU byte tensors.
+        # A CUDA checkpoint on a machine without CUDA fails here, with torch's reason.
+        state = torch.load(path, map_location=None, weights_only=False)
     except Exception as exc:  # a truncated or foreign file: torch raises many kinds
         raise InputError(path, f"cannot read checkpoint: {str(exc).splitlines()[0]}") from None
     if not isinstance(state, dict) or state.get("format") != FORMAT:

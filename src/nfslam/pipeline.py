@@ -165,7 +165,7 @@ class Pipeline:
         t1 = time.perf_counter()
         stats = self.map(points, pose, labels)
         if self.device.type == "cuda":
-            torch.cuda.synchronize()
+            torch.cuda.synchronize(self.device)
         t2 = time.perf_counter()
         return FrameResult(
             index=index,

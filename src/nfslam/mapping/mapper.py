@@ -77,12 +77,13 @@ class _StageClock:
 
     def __init__(self, device: torch.device, sync: bool) -> None:
         self.sync = sync and device.type == "cuda"
+        self.device = device
         self.ms: dict[str, float] = defaultdict(float)
         self._t = time.perf_counter()
 
     def lap(self, stage: str) -> None:
         if self.sync:
-            torch.cuda.synchronize()
+            torch.cuda.synchronize(self.device)  # the run's device, not the current one (cuda:1 runs)
         now = time.perf_counter()
         self.ms[stage] += (now - self._t) * 1000.0
         self._t = now
