@@ -116,7 +116,7 @@ def run_slam(
     overwrite: bool = False,
     config: RunConfig | None = None,
 ) -> Path:
-    """`nfslam compare`'s entry: SLAM with the default preset, no mesh."""
+    """`nfslam compare`'s entry: SLAM with `config` (default: the dataset's default preset), no mesh."""
     from nfslam.runconfig import load_run_config
 
     cfg = config or load_run_config(default_preset(sequence))
