@@ -62,7 +62,12 @@ def mesh_distances(root: Path, points_first_frame: np.ndarray) -> np.ndarray:
 
 
 def all_files(root: Path) -> dict[str, bytes]:
-    return {str(p.relative_to(root)): p.read_bytes() for p in sorted(root.rglob("*")) if p.is_file()}
+    """Every output file's bytes, but for the run-cost record (wall time and memory vary run to run)."""
+    return {
+        str(p.relative_to(root)): p.read_bytes()
+        for p in sorted(root.rglob("*"))
+        if p.is_file() and p.name != "simulation_cost.yaml"
+    }
 
 
 # --- fixtures: a handful of tiny runs shared by the whole module -----------------------------------------
@@ -92,7 +97,7 @@ def test_layout_and_calibration(runs: dict[str, Path]) -> None:
     root = runs["a"]
     seq = root / "sequences/00"
     n = PRESETS["tiny"].frames
-    assert (root / "simulation.yaml").is_file()
+    assert (root / "simulation.yaml").is_file() and (root / "simulation_cost.yaml").is_file()
     assert len(list((seq / "velodyne").glob("*.bin"))) == n
     assert len(list((seq / "labels").glob("*.label"))) == n
     assert not (seq / "point_times").exists()  # only written with motion distortion

@@ -14,6 +14,9 @@ from typing import Any
 
 from nfslam.errors import InputError
 
+# Fields added after format 1 of simulation.yaml: written only when they differ from their default.
+_LATER_FIELDS = frozenset({"first_frame", "trajectory", "calib", "vibration_deg", "grade"})
+
 
 @dataclass(frozen=True)
 class SimConfig:
@@ -21,8 +24,15 @@ class SimConfig:
 
     preset: str = "tiny"
     seed: int = 0
-    # Number of scans to write; None drives the whole route.
+    # Number of scans to write; None drives the whole route (or trajectory file).
     frames: int | None = None
+    # Index of the first frame written (a cut `first_frame:first_frame+frames` of the route or the file);
+    # the written sequence is re-based so that frame's pose is the identity and its time 0.
+    first_frame: int = 0
+    # A KITTI (3x4, left-camera frame) or TUM pose file to drive instead of the street-grid route, and the
+    # KITTI calib.txt whose Tr takes its camera-frame poses to the LiDAR (None: `velodyne_to_camera()`).
+    trajectory: str | None = None
+    calib: str | None = None
 
     # --- street grid and route -------------------------------------------------------------------------
     # Centre lines of the streets running along y (their x) and along x (their y).
@@ -44,6 +54,10 @@ class SimConfig:
     accel_mps2: float = 2.5
     turn_radius_m: float = 9.0
     frame_rate_hz: float = 10.0
+    # Per-frame roll and pitch vibration of the sensor (normal, this standard deviation in degrees).
+    vibration_deg: float = 0.0
+    # Road grade as a fraction (0.08 = 8 %): the terrain rises along the route's first leg.
+    grade: float = 0.0
     sensor_height_m: float = 1.73
     wheelbase_m: float = 2.7
     track_m: float = 1.6
@@ -87,6 +101,18 @@ class SimConfig:
         problems: list[str] = []
         if self.frames is not None and self.frames < 1:
             problems.append(f"frames must be >= 1 (got {self.frames})")
+        if self.first_frame < 0:
+            problems.append(f"the first frame must be >= 0 (got {self.first_frame})")
+        if not (self.vibration_deg >= 0.0 and math.isfinite(self.vibration_deg)):
+            problems.append(f"vibration must be >= 0 degrees (got {self.vibration_deg})")
+        if not (abs(self.grade) <= 0.5 and math.isfinite(self.grade)):
+            problems.append(f"grade must be a fraction in [-0.5, 0.5] (got {self.grade})")
+        if self.trajectory is not None and self.grade != 0.0:
+            problems.append("grade shapes the street-grid route's terrain; a trajectory file brings its own heights")
+        if self.calib is not None and self.trajectory is None:
+            problems.append("a calibration file only applies together with a trajectory file")
+        if not (self.turn_radius_m > 0.0 and math.isfinite(self.turn_radius_m)):
+            problems.append(f"turn radius must be positive (got {self.turn_radius_m})")
         if self.beams < 1:
             problems.append(f"beams must be >= 1 (got {self.beams})")
         if self.azimuth_steps < 8:
@@ -103,7 +129,7 @@ class SimConfig:
             problems.append(f"pose sweep time must be in [0, 1] (got {self.pose_sweep_time})")
         if self.start_speed_mps <= 0 or self.accel_mps2 <= 0:
             problems.append("start speed and acceleration must be positive")
-        if self.speed_mps <= 0 or self.turn_speed_mps <= 0 or self.frame_rate_hz <= 0:
+        if not all(math.isfinite(v) and v > 0 for v in (self.speed_mps, self.turn_speed_mps, self.frame_rate_hz)):
             problems.append("speeds and frame rate must be positive")
         if len(self.route) < 2:
             problems.append("the route needs at least two waypoints")
@@ -116,14 +142,22 @@ class SimConfig:
         return self
 
     def to_dict(self) -> dict[str, Any]:
-        """Plain YAML-safe types (tuples become lists), in field order."""
+        """Plain YAML-safe types (tuples become lists), in field order.
+
+        Fields added after the first format (`_LATER_FIELDS`) are left out while they hold their default,
+        so a configuration that does not use them writes the same `simulation.yaml` bytes as before they
+        existed; `from_dict` fills them back in from the defaults."""
 
         def plain(value: Any) -> Any:
             if isinstance(value, (tuple, list)):
                 return [plain(v) for v in value]
             return value
 
-        return {f.name: plain(getattr(self, f.name)) for f in dataclasses.fields(self)}
+        return {
+            f.name: plain(getattr(self, f.name))
+            for f in dataclasses.fields(self)
+            if not (f.name in _LATER_FIELDS and getattr(self, f.name) == f.default)
+        }
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> SimConfig:

@@ -15,7 +15,7 @@ import open3d as o3d
 
 from nfslam.simulate.config import SimConfig
 from nfslam.simulate.primitives import Mesh, box, cylinder, ellipsoid, grid_faces
-from nfslam.simulate.terrain import Terrain
+from nfslam.simulate.terrain import HeightField, Terrain
 
 # SemanticKITTI label ids.
 ROAD, BUILDING, POLE, TRUNK, VEGETATION, CAR = 40, 50, 80, 71, 70, 10
@@ -47,7 +47,7 @@ class Scene:
     semantic: np.ndarray  # F uint16 (SemanticKITTI id)
     instance: np.ndarray  # F uint16 (0 = stuff)
     reflectance: np.ndarray  # F float32
-    terrain: Terrain
+    terrain: HeightField
     bounds: tuple[float, float, float, float]  # xmin, xmax, ymin, ymax
 
     def raycasting_scene(self) -> o3d.t.geometry.RaycastingScene:
@@ -86,15 +86,26 @@ class _Builder:
         self.next_instance[cls] = self.next_instance.get(cls, 0) + 1
         return self.next_instance[cls]
 
-    def add(self, mesh: Mesh, cls: int, instance: int = 0) -> None:
+    def add(self, mesh: Mesh, cls: int, instance: int = 0, rng: np.random.Generator | None = None) -> None:
+        """Append one object; `rng` (default: the builder's stream) draws its brightness, so a scene built
+        object by object from per-object streams gives each object the same look whatever else is built."""
+        rng = self.rng if rng is None else rng
         n = len(mesh[1])
-        obj = REFLECTANCE[cls] * self.rng.uniform(0.8, 1.2)
+        obj = REFLECTANCE[cls] * rng.uniform(0.8, 1.2)
         self.parts.append(mesh)
         self.semantic.append(np.full(n, cls, np.uint16))
         self.instance.append(np.full(n, instance, np.uint16))
-        self.reflectance.append((obj * self.rng.uniform(0.9, 1.1, n)).astype(np.float32))
+        self.reflectance.append((obj * rng.uniform(0.9, 1.1, n)).astype(np.float32))
 
-    def build(self, terrain: Terrain, bounds: tuple[float, float, float, float]) -> Scene:
+    def add_with_reflectance(self, mesh: Mesh, cls: int, instance: int, reflectance: np.ndarray) -> None:
+        """Append one object whose per-triangle reflectance the caller computed (no draws here)."""
+        n = len(mesh[1])
+        self.parts.append(mesh)
+        self.semantic.append(np.full(n, cls, np.uint16))
+        self.instance.append(np.full(n, instance, np.uint16))
+        self.reflectance.append(np.asarray(reflectance, np.float32))
+
+    def build(self, terrain: HeightField, bounds: tuple[float, float, float, float]) -> Scene:
         verts, tris, offset = [], [], 0
         for v, f in self.parts:
             verts.append(v)
@@ -292,6 +303,9 @@ def build_scene(cfg: SimConfig) -> Scene:
     """The whole scene for `cfg`; the same seed and parameters always give the same arrays."""
     rng = np.random.default_rng(cfg.seed)
     terrain = Terrain.random(rng, cfg.ground_relief_m, cfg.ground_bumps_m)
+    if cfg.grade != 0.0:
+        start = np.asarray(cfg.route[0], float)
+        terrain = terrain.with_grade(start, np.asarray(cfg.route[1], float) - start, cfg.grade)
     bounds = (
         min(cfg.streets_x) - cfg.margin_m,
         max(cfg.streets_x) + cfg.margin_m,

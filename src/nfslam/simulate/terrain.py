@@ -2,23 +2,34 @@
 
 The ground is a closed-form sum of plane waves so that the mesh builder (which triangulates it) and the
 trajectory (which puts wheels on it to get pitch and roll) agree exactly without sharing a grid, and so that
-heights anywhere are one vectorised call.
+heights anywhere are one vectorised call. An optional linear term (a road grade) tilts the whole field, so
+ground, buildings, street furniture and the wheels all sit on the same slope.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
 
 
+class HeightField(Protocol):
+    """What the scene builders and the wheels need of a ground: its height anywhere, vectorised."""
+
+    def height(self, x: np.ndarray, y: np.ndarray) -> np.ndarray: ...
+
+
 @dataclass(frozen=True)
 class Terrain:
-    """h(x, y) = sum_k a_k sin(kx_k x + ky_k y + phase_k)."""
+    """h(x, y) = sum_k a_k sin(kx_k x + ky_k y + phase_k) + gx x + gy y + g0."""
 
     amplitudes: np.ndarray
     wave_vectors: np.ndarray  # K×2, rad/m
     phases: np.ndarray
+    # (gx, gy, g0): the linear part; all zero (the default) adds nothing, not even rounding.
+    linear: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
     @classmethod
     def random(cls, rng: np.random.Generator, relief_m: float, bumps_m: float) -> Terrain:
@@ -34,7 +45,17 @@ class Terrain:
         phases = rng.uniform(0.0, 2.0 * np.pi, n_long + n_short)
         return cls(np.concatenate([amp_long, amp_short]), wave, phases)
 
+    def with_grade(self, origin: np.ndarray, direction: np.ndarray, grade: float) -> Terrain:
+        """The same relief rising by `grade` metres per metre along `direction` (xy), zero at `origin`."""
+        d = np.asarray(direction, float) / np.linalg.norm(direction)
+        gx, gy = grade * d
+        return dataclasses.replace(self, linear=(float(gx), float(gy), float(-(gx * origin[0] + gy * origin[1]))))
+
     def height(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
         x, y = np.asarray(x, float), np.asarray(y, float)
         arg = x[..., None] * self.wave_vectors[:, 0] + y[..., None] * self.wave_vectors[:, 1] + self.phases
-        return np.sin(arg) @ self.amplitudes
+        h = np.sin(arg) @ self.amplitudes
+        if self.linear != (0.0, 0.0, 0.0):
+            gx, gy, g0 = self.linear
+            h = h + (gx * x + gy * y + g0)
+        return h

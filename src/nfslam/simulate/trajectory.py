@@ -14,7 +14,7 @@ import numpy as np
 
 from nfslam.errors import InputError
 from nfslam.simulate.config import SimConfig
-from nfslam.simulate.terrain import Terrain
+from nfslam.simulate.terrain import HeightField
 
 _DS = 0.02  # route sampling step (m): far below a scan's motion, so linear interpolation is exact enough
 
@@ -132,13 +132,13 @@ class Trajectory:
     """T_world_lidar at any route time: the sensor rides `sensor_height_m` above the wheels' plane."""
 
     route: Route
-    terrain: Terrain
+    terrain: HeightField
     sensor_height_m: float
     wheelbase_m: float
     track_m: float
 
     @classmethod
-    def from_config(cls, cfg: SimConfig, terrain: Terrain) -> Trajectory:
+    def from_config(cls, cfg: SimConfig, terrain: HeightField) -> Trajectory:
         return cls(build_route(cfg), terrain, cfg.sensor_height_m, cfg.wheelbase_m, cfg.track_m)
 
     def poses(self, tau: np.ndarray) -> np.ndarray:
@@ -176,14 +176,18 @@ class Trajectory:
 
 
 def frame_times(cfg: SimConfig, route: Route) -> np.ndarray:
-    """Route time of each frame's pose, chosen so every sweep lies inside the route."""
+    """Route time of each frame's pose, chosen so every sweep lies inside the route; frames
+    `first_frame .. first_frame + frames - 1` of the whole drive."""
     period = 1.0 / cfg.frame_rate_hz
     available = int(math.floor((route.duration - period) / period + 1e-9)) + 1
     if available < 1:
         raise InputError(None, f"the route is too short for a single {period:g} s sweep")
-    n = available if cfg.frames is None else cfg.frames
-    if n > available:
+    first = cfg.first_frame
+    n = available - first if cfg.frames is None else cfg.frames
+    if n < 1 or first + n > available:
+        asked = f"{n}" if first == 0 else f"frames {first}:{first + max(n, 0)}"
         raise InputError(
-            None, f"the '{cfg.preset}' route gives at most {available} frames at {cfg.frame_rate_hz:g} Hz (asked {n})"
+            None,
+            f"the '{cfg.preset}' route gives at most {available} frames at {cfg.frame_rate_hz:g} Hz (asked {asked})",
         )
-    return cfg.pose_sweep_time * period + period * np.arange(n)
+    return cfg.pose_sweep_time * period + period * (first + np.arange(n))
