@@ -7,7 +7,10 @@ A run lives in `results/<dataset>-<seq>-<method>[-tag]/`:
 - `poses_tum.txt`: the same poses with the sequence's timestamps (`t x y z qx qy qz qw`);
 - `timings.csv`: `frame,track_ms,map_ms,points,flags`, one row per frame;
 - `run.yaml`: how to re-open the dataset (loader, absolute root, sequence, loader options, frame range
-  `[start, stop)`), the method, tag, fully resolved config, package versions, status and times;
+  `[start, stop)`), the method, tag, fully resolved config, package versions, status and times. A run on a
+  strided view (`--frames a:b:step`) records the view: `options.frames: a:b:step`, its name
+  (`kitti-00-every3`) and a frame range of the view's frames, so `Run.rows` maps each pose row back to
+  the ground-truth file's row;
 - `mesh.ply` (optional) and `metrics.json` (written by the evaluators, merged by key).
 
 Poses, timings and the run.yaml status are written as frames finish (each line flushed), so a killed run
@@ -33,7 +36,8 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import yaml
 
-from nfslam.datasets import DATASETS, Sequence, open_sequence
+from nfslam.datasets import DATASETS, FRAMES_OPTION, Sequence, open_sequence
+from nfslam.datasets.base import recorded_rows
 from nfslam.errors import InputError
 
 if TYPE_CHECKING:  # open3d is heavy to import; only write_mesh needs it
@@ -135,14 +139,16 @@ def _dump_yaml(data: dict) -> str:
 
 
 def _loader_kwargs(dataset: str, options: dict) -> dict:
-    """The loader options its constructor accepts: loaders also report derived facts (e.g. `simulated`)."""
+    """The loader options its constructor accepts: loaders also report derived facts (e.g. `simulated`).
+    A strided view's `frames` is kept: `open_sequence` takes it, not the loader."""
     cls = DATASETS.get(dataset)
     if cls is None:
         return dict(options)
     params = inspect.signature(cls.__init__).parameters
     if any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params.values()):
         return dict(options)
-    return {k: v for k, v in options.items() if k in params and k not in ("self", "root", "sequence")}
+    accepted = {k for k in params if k not in ("self", "root", "sequence")} | {FRAMES_OPTION}
+    return {k: v for k, v in options.items() if k in accepted}
 
 
 def _sequence_source(sequence: Sequence) -> dict:
@@ -237,6 +243,9 @@ class RunWriter:
             raise InputError(self.run_dir, f"cannot resume: it does not hold a '{self.method}' run")
         if list(info.get("frames") or []) != list(self.frames):
             raise InputError(self.run_dir, f"cannot resume: it was run on frames {info.get('frames')}")
+        stride = (info.get("options") or {}).get(FRAMES_OPTION)
+        if stride != self.sequence.options.get(FRAMES_OPTION):
+            raise InputError(self.run_dir, f"cannot resume: it was run on the strided frames {stride}")
         for name, header in ((POSES_KITTI, 0), (POSES_TUM, 0), (TIMINGS, 1)):
             path = self.run_dir / name
             lines = path.read_text().splitlines(keepends=True) if path.is_file() else []
@@ -266,7 +275,7 @@ class RunWriter:
         range that starts from `gt_poses[start]` (as the baselines do) therefore stays comparable without
         alignment, while one that starts from identity needs `--align se3|origin` to be evaluated.
         Frames must come in order without gaps (`start, start+1, ...`): KITTI pose files are matched to
-        the ground truth by row number.
+        the ground truth by row number (a strided view's frames are consecutive in the view).
         """
         from evo.core.trajectory import PosePath3D, PoseTrajectory3D
         from evo.tools import file_interface
@@ -387,6 +396,20 @@ class Run:
         """The frame range `[start, stop)` the run was started on (it may have finished fewer)."""
         start, stop = self.info.get("frames") or (0, len(self.poses))
         return int(start), int(stop)
+
+    @property
+    def rows(self) -> range:
+        """The ground-truth file's rows (scan numbers) the run's frame range covers: `frames` itself, or
+        for a strided view (`options.frames`) the parent's scans it stands for. From run.yaml alone, so
+        evaluating against a given ground-truth file needs no dataset on disk."""
+        start, stop = self.frames
+        stride = (self.info.get("options") or {}).get(FRAMES_OPTION)
+        if stride is None:
+            return range(start, stop)
+        try:
+            return recorded_rows(str(stride))[start:stop]
+        except ValueError:
+            raise InputError(self.run_dir / RUN_FILE, f"options.frames '{stride}' is not START:STOP:STEP") from None
 
     @property
     def name(self) -> str:

@@ -15,16 +15,18 @@ from nfslam.cli.options import (
     ConfigOpt,
     CsvOpt,
     DatasetOpt,
+    FramesOpt,
     GtPosesOpt,
     MarkdownOpt,
     PoseSourceOpt,
     RootOpt,
     VerticalCorrectionOpt,
     open_from_cli,
-    parse_frames,
+    select_frames,
     table_style,
 )
 from nfslam.comparison import compare_rows, evaluate_for_compare, method_runner
+from nfslam.datasets import Sequence
 from nfslam.errors import InputError
 from nfslam.results import Run, run_dir_name
 
@@ -40,7 +42,7 @@ def compare(
         str, typer.Option("--baselines", "-b", help=f"Methods, comma-separated: {', '.join(METHODS)}.")
     ] = "kiss-icp,icp",
     output: Annotated[Path, typer.Option("--output", "-o", help="Folder of run directories.")] = Path("results"),
-    frames: Annotated[str | None, typer.Option("--frames", help="Frame range a:b (Python slice, b excluded).")] = None,
+    frames: FramesOpt = None,
     rerun: Annotated[bool, typer.Option("--rerun", help="Run methods again even when their run exists.")] = False,
     baseline_config: Annotated[
         Path | None, typer.Option("--baseline-config", help="Baseline parameters (default configs/baselines.yaml).")
@@ -67,11 +69,13 @@ def compare(
     unknown = [m for m in methods if m not in METHODS]
     if unknown or not methods:
         raise InputError(None, f"unknown method '{unknown[0] if unknown else ''}' (use {', '.join(METHODS)})")
-    sequences = [
+    opened = [
         open_from_cli(dataset, root, s.strip(), pose_source, vertical_correction, gt_poses, calib)
         for s in seq.split(",")
         if s.strip()
     ]
+    selections = [select_frames(sequence, frames) for sequence in opened]  # a:b:step: strided views
+    sequences = [sequence for sequence, _ in selections]
     ran, reused, failed = [], [], {}
     runs: dict[tuple[str, str], Run] = {}
     with Progress(
@@ -82,14 +86,13 @@ def compare(
         console=err_console,
         transient=False,
     ) as progress:
-        for sequence in sequences:
-            span = parse_frames(frames, len(sequence))
+        for sequence, span in selections:
             slam_config = load_run_config(config or default_preset(sequence)) if "nfslam" in methods else None
             for method in methods:
                 run_dir = output / run_dir_name(sequence, method)
                 label = f"{method} on {sequence.name}"
                 wanted = to_plain(config_dict(slam_config)) if method == "nfslam" and slam_config else None
-                if not rerun and _complete(run_dir, span, wanted):
+                if not rerun and _complete(run_dir, sequence, span, wanted):
                     reused.append(label)
                     runs[(method, sequence.name)] = Run.load(run_dir)
                     continue
@@ -114,16 +117,19 @@ def compare(
         err_console.print(f"[yellow]could not run[/] {label}: {why}")
 
 
-def _complete(run_dir: Path, span: tuple[int, int], config: dict | None = None) -> bool:
+def _complete(run_dir: Path, sequence: Sequence, span: tuple[int, int], config: dict | None = None) -> bool:
     """A finished run over the same frames (and, given `config`, made with that configuration) exists;
-    anything else is run again."""
+    anything else is run again. Frames compare as the ground-truth rows they stand for, so a strided run
+    (`--frames a:b:step`) is never taken for another stride or range of the same length."""
     try:
         run = Run.load(run_dir)
+        rows = run.rows
     except InputError:
         return False
     return (
         run.info.get("status") == "complete"
         and tuple(run.frames) == tuple(span)
+        and rows == sequence.rows[span[0] : span[1]]
         and len(run.poses) == span[1] - span[0]
         and (config is None or run.info.get("config") == config)
     )

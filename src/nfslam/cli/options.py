@@ -9,6 +9,7 @@ from typing import Annotated
 import typer
 
 from nfslam.datasets import DATASETS, Sequence, open_sequence
+from nfslam.datasets.base import frame_range, span_text
 from nfslam.errors import InputError
 
 DatasetOpt = Annotated[
@@ -71,20 +72,36 @@ def open_from_cli(
     return open_sequence(dataset, root, seq, **options)
 
 
-def parse_frames(text: str | None, n: int) -> tuple[int, int]:
-    """`a:b` (Python slice semantics, negative counts from the end) → `[start, stop)` within `n` frames."""
-    if text is None or text.strip() in ("", ":"):
-        return 0, n
+# No "a:b:step" in text rich prints: ":b:" is an emoji code.
+FRAMES_HELP = (
+    "Frame range START:STOP (Python slice, STOP excluded), or START:STOP:STEP to run every STEP-th scan as if "
+    "consecutive (fast motion on real data; its run directory is <name>-every<STEP>-<method>)."
+)
+FramesOpt = Annotated[str | None, typer.Option("--frames", help=FRAMES_HELP)]
+
+
+def parse_frames(text: str | None, n: int) -> range:
+    """`a:b` or `a:b:step` (Python slice semantics, negative counts from the end) → the frames it selects
+    within `n`; an InputError naming `--frames` for a bad range or a step that is not a positive integer."""
     try:
-        parts = [int(p) if p.strip() else None for p in text.split(":")]
-    except ValueError:
-        raise InputError(None, f"--frames '{text}' is not a range a:b of frame numbers") from None
-    if len(parts) != 2:
-        raise InputError(None, f"--frames '{text}' is not a range a:b of frame numbers")
-    start, stop, _ = slice(*parts).indices(n)
-    if start >= stop:
-        raise InputError(None, f"--frames '{text}' selects no frame of the sequence's {n}")
-    return start, stop
+        return frame_range(text, n)
+    except ValueError as exc:
+        raise InputError(None, f"--frames '{text}' {exc}") from None
+
+
+def select_frames(sequence: Sequence, text: str | None) -> tuple[Sequence, tuple[int, int]]:
+    """What a command runs on for `--frames`: the sequence and `[start, stop)` for a:b (step 1, so run
+    directories and run.yaml stay as they always were), or a strided view and all of its frames."""
+    rows = parse_frames(text, len(sequence))
+    if rows.step == 1:
+        return sequence, (rows.start, rows.stop)
+    view = sequence.strided(rows.start, rows.stop, rows.step)
+    return view, (0, len(view))
+
+
+def frames_label(sequence: Sequence, span: tuple[int, int]) -> str:
+    """`0:25` or, for a strided view, the parent's scans it covers (`0:25:3`), for summaries."""
+    return span_text(sequence.rows[span[0] : span[1]])
 
 
 ConfigOpt = Annotated[

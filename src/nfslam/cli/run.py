@@ -18,13 +18,15 @@ from nfslam.cli.options import (
     CalibOpt,
     ConfigOpt,
     DatasetOpt,
+    FramesOpt,
     GtPosesOpt,
     PoseSourceOpt,
     RootOpt,
     SeqOpt,
     VerticalCorrectionOpt,
+    frames_label,
     open_from_cli,
-    parse_frames,
+    select_frames,
 )
 from nfslam.errors import InputError
 
@@ -60,7 +62,7 @@ def run(
         ),
     ] = None,
     config: ConfigOpt = None,
-    frames: Annotated[str | None, typer.Option("--frames", help="Frame range START:STOP (STOP excluded).")] = None,
+    frames: FramesOpt = None,
     output: Annotated[Path, typer.Option("--output", "-o", help="Folder the run directory is created in.")] = Path(
         "results"
     ),
@@ -183,8 +185,10 @@ def run(
     check_semantic_input(cfg, sequence)
     if mesh_levels is not None and not 1 <= mesh_levels <= cfg.field.levels:
         raise InputError(None, f"--mesh-levels must be in 1..{cfg.field.levels}, not {mesh_levels}")
-    start, stop = parse_frames(frames, len(sequence))
-    known = None if poses is None else given_poses(sequence, poses)
+    selected, (start, stop) = select_frames(sequence, frames)
+    # --poses gives one pose per scan of the whole sequence; a strided view takes its scans' rows.
+    known = None if poses is None else given_poses(sequence, poses)[np.asarray(selected.rows)]
+    sequence = selected
     method = METHOD_SLAM if known is None else METHOD_MAP
     run_dir = output / run_dir_name(sequence, method, tag)
     gt = sequence.gt_poses
@@ -231,7 +235,9 @@ def run(
     table.add_column("value")
     table.add_row("run directory", str(run_dir))
     table.add_row(
-        "frames", f"{outcome.frames_done} ({start}:{stop})" + (f", resumed at {outcome.resumed_at}" if resume else "")
+        "frames",
+        f"{outcome.frames_done} ({frames_label(sequence, (start, stop))})"
+        + (f", resumed at {outcome.resumed_at}" if resume else ""),
     )
     if outcome.step_ms:
         mean = sum(outcome.step_ms) / len(outcome.step_ms)

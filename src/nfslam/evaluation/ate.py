@@ -7,7 +7,8 @@ drift, which evo lacks, is nfslam's own (`drift.py`).
 
 Two sources of pairs:
 - a run directory: the estimate is `poses_kitti.txt` (already in the ground-truth file's frame), the
-  ground truth the dataset's own pose file (re-opened from run.yaml) restricted to the run's frame range;
+  ground truth the dataset's own pose file (re-opened from run.yaml) restricted to the run's rows
+  (`Run.rows`: the frame range, or every step-th row for a run on a strided view, `--frames a:b:step`);
   with a TUM `--gt`, `poses_tum.txt` is associated to it by timestamp instead;
 - a pose file and `--gt`: both KITTI (matched by row) or both TUM (matched by timestamp).
 
@@ -24,6 +25,8 @@ from pathlib import Path
 
 import numpy as np
 
+from nfslam.datasets import FRAMES_OPTION
+from nfslam.datasets.base import span_text
 from nfslam.datasets.posefile import read_poses
 from nfslam.errors import InputError
 from nfslam.evaluation.drift import DriftResult, kitti_drift
@@ -244,11 +247,28 @@ def pair_from_files(
 
 
 def _dataset_label(info: dict) -> str | None:
-    """What the table calls the dataset: the sequence name less its id (`sim-town` for `sim-town-00`)."""
+    """What the table calls the dataset: the sequence name less its id (`sim-town` for `sim-town-00`, and
+    for a strided view's `sim-town-00-every3`)."""
     name, seq = str(info.get("name") or ""), info.get("sequence")
-    if seq is not None and name.endswith(f"-{seq}"):
-        return name[: -len(f"-{seq}")]
+    if seq is not None:
+        head, sep, tail = name.rpartition(f"-{seq}")
+        if sep and (not tail or tail.startswith("-every")):
+            return head
     return info.get("dataset")
+
+
+def _sequence_label(info: dict) -> str | None:
+    """The table's sequence id; a strided run's also says which scans (`00 (0:25:3)`), so that it never
+    reads as a contiguous run of the same sequence."""
+    seq = info.get("sequence")
+    if seq is None:
+        return None
+    stride = (info.get("options") or {}).get(FRAMES_OPTION)
+    return str(seq) if stride is None else f"{seq} ({stride})"
+
+
+def _rows_text(rows: range) -> str:
+    return f"[{rows.start}, {rows.stop})" if rows.step == 1 else span_text(rows)
 
 
 def pair_from_run(
@@ -264,14 +284,14 @@ def pair_from_run(
         gt_file = Path(seq.gt_pose_file)
     gt_file = Path(gt_file)
     gt, gt_stamps = read_poses(gt_file, fmt)
-    start, stop = run.frames
+    rows = run.rows
     est_file = run.run_dir / POSES_KITTI
     stamps = None
     if gt_stamps is None:
         what = ""
-        if len(gt) >= stop and (start, stop) != (0, len(gt)):
-            gt = gt[start:stop]  # a ground truth for the whole sequence: take the run's frames
-            what = f" for the run's frames [{start}, {stop})"
+        if len(rows) and len(gt) > rows[-1] and rows != range(len(gt)):
+            gt = gt[np.asarray(rows)]  # a ground truth for the whole sequence: take the run's rows
+            what = f" for the run's frames {_rows_text(rows)}"
         gt, est, notes = _match_counts(gt, run.poses, gt_file, est_file, allow_partial, what)
     else:
         est_file = run.run_dir / POSES_TUM
@@ -288,7 +308,7 @@ def pair_from_run(
         name=run.name,
         method=run.method,
         dataset=_dataset_label(run.info),
-        sequence=None if run.info.get("sequence") is None else str(run.info.get("sequence")),
+        sequence=_sequence_label(run.info),
         gt_file=gt_file,
         est_file=est_file,
         run_dir=run.run_dir,

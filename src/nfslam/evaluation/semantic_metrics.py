@@ -27,6 +27,7 @@ from typing import Any
 
 import numpy as np
 
+from nfslam.datasets.base import span_text
 from nfslam.errors import InputError
 from nfslam.semantics import NUM_CLASSES, class_names, to_train_ids
 
@@ -140,7 +141,8 @@ def aggregated_ground_truth(
         points = voxel_downsample(points, voxel)
     pts, cls = points.numpy(), labels.numpy().astype(np.int64)
     keep = cls > 0
-    source = f"{len(frames)} labelled scans ({frames.start}:{frames.stop}) with ground-truth poses, {voxel} m voxels"
+    scans = span_text(sequence.rows[frames.start : frames.stop])  # a strided view's: the parent's scans
+    source = f"{len(frames)} labelled scans ({scans}) with ground-truth poses, {voxel} m voxels"
     return LabelledPoints(pts[keep], cls[keep], source)
 
 
