@@ -31,3 +31,14 @@ semantics:
   kitti_tiny:
     frames: "0:3"
     mean_iou_min: 60.0
+# Fast motion (tests/test_fast_motion.py): `nfslam run -c kitti` where the constant-velocity guess is far
+# off; besides the ATE bound, no frame may be off the ground truth's motion by > 0.25 m or 1° unflagged.
+fast_motion:
+  sharp_turn:
+    # the tiny street turning at 6.2° per frame, with 0.3° of roll/pitch vibration per frame
+    simulate: "--preset tiny --speed 8 --turn-speed 7.3 --turn-radius 7 --vibration 0.3 --frames 36"
+    frames: "0:36"
+    ate_m: 0.05
+  kitti_every_third:
+    frames: "0:25:3"  # 2.5 m per frame
+    ate_m: 0.05

@@ -22,6 +22,7 @@ from nfslam.datasets import Sequence
 from nfslam.datasets.base import Frame
 from nfslam.errors import InputError
 from nfslam.field import NeuralField
+from nfslam.geometry.deskew import deskew, sweep_motion
 from nfslam.mapping import Mapper, MapStats
 from nfslam.runconfig import RunConfig
 
@@ -130,16 +131,17 @@ class Pipeline:
             )
         return np.ascontiguousarray(kept, dtype=np.float32)
 
-    def track(self, index: int, points: np.ndarray) -> tuple[np.ndarray, str]:
-        """The pose of frame `index` and a flag: the given pose ("given_pose"), or the field tracker's
-        estimate ("" when it converged, else why it fell back to the constant-velocity prediction)."""
+    def track(self, index: int, points: np.ndarray, time: float | None = None) -> tuple[np.ndarray, str]:
+        """The pose of frame `index` (its timestamp `time`, seconds) and a flag: the given pose
+        ("given_pose"), or the field tracker's estimate ("" when it converged and fits the map, else why it
+        cannot be trusted)."""
         if self.odometry is None:
             return self.poses[index], "given_pose"
         if not self.odometry.poses and self.sequence.gt_poses is not None:
             # A run on a frame range starts where the ground truth says, so it lives in the dataset's world.
             self.odometry.origin = np.asarray(self.sequence.gt_poses[index], dtype=np.float64)
-        pose, result = self.odometry.estimate(points, index)
-        self.odometry.accept(pose)
+        pose, result = self.odometry.estimate(points, index, time)
+        self.odometry.accept(pose, time, result)
         return pose, "" if result is None else result.flags
 
     def map(self, points: np.ndarray, pose: np.ndarray, labels: np.ndarray | None = None) -> MapStats:
@@ -156,12 +158,40 @@ class Pipeline:
 
         return to_train_ids(frame.labels)[self.crop_mask(frame.points)]
 
+    def sweep_times(self, frame: Frame) -> np.ndarray | None:
+        """Per-point sweep times of the points `preprocess` keeps, where the scan is to be deskewed."""
+        if self.config.preprocess.deskew == "off" or frame.timestamps is None:
+            return None
+        return frame.timestamps[self.crop_mask(frame.points)]
+
+    def sweep_motion(self, index: int) -> np.ndarray | None:
+        """The sensor's motion over one sweep: from the given poses around frame `index`, or from the
+        odometry's last two poses (before tracking frame `index`, the prediction; after, the estimate)."""
+        period = self.config.preprocess.sweep_period
+        if self.odometry is not None:
+            return self.odometry.sweep_motion(period)
+        a, b = (index - 1, index) if index > 0 else (0, 1)
+        if b >= len(self.poses):
+            return None
+        times = self.sequence.times
+        return sweep_motion(self.poses[a], self.poses[b], float(times[b] - times[a]), period)
+
+    def deskewed(self, points: np.ndarray, sweep: np.ndarray | None, index: int) -> np.ndarray:
+        """`points` moved to the sweep time their pose refers to (`preprocess.deskew_reference`), when
+        the scan has per-point times and a motion is known; else `points` as they are."""
+        motion = None if sweep is None else self.sweep_motion(index)
+        if motion is None:
+            return points
+        return deskew(points, sweep, motion, self.config.preprocess.deskew_reference)
+
     def step(self, index: int) -> FrameResult:
         frame = self.sequence[index]
-        points = self.preprocess(frame.points, frame.path)
+        raw = self.preprocess(frame.points, frame.path)
+        sweep = self.sweep_times(frame)
         labels = self.labels_of(frame)
         t0 = time.perf_counter()
-        pose, flags = self.track(index, points)
+        pose, flags = self.track(index, self.deskewed(raw, sweep, index), frame.time)
+        points = self.deskewed(raw, sweep, index)  # with the motion just estimated
         t1 = time.perf_counter()
         stats = self.map(points, pose, labels)
         if self.device.type == "cuda":

@@ -33,6 +33,12 @@ class DatasetOptions:
 class PreprocessOptions:
     min_range: float = 1.5  # m; drops the ego vehicle's own returns
     max_range: float = 80.0  # m; the far, sparse, noisy returns add little and cost a lot
+    # Motion compensation of each sweep with the estimated motion (geometry/deskew.py): "auto" where the
+    # scans carry per-point times (a spinning sensor turning 6° per frame smears a scan by 6°), "off" never.
+    deskew: Literal["auto", "off"] = "auto"
+    # sweep time (0: first column, 1: last) that a scan's pose refers to; 0.5, the simulator's default
+    deskew_reference: float = 0.5
+    sweep_period: float = 0.1  # s; one revolution of the sensor (10 Hz, as KITTI's HDL-64E)
 
 
 @dataclass

@@ -51,3 +51,35 @@ def se3_exp(xi: torch.Tensor) -> torch.Tensor:
     T[..., :3, 3] = (V @ rho[..., None])[..., 0]
     T[..., 3, 3] = 1
     return T
+
+
+def so3_log(R: torch.Tensor) -> torch.Tensor:
+    """(3, 3) rotation → rotation vector (3,), the inverse of `so3_exp` for angles below π."""
+    cos = ((torch.trace(R) - 1) / 2).clamp(-1.0, 1.0)
+    theta = torch.arccos(cos)
+    v = torch.stack((R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]))
+    if float(theta) < 1e-6:
+        return v / 2
+    return v * (theta / (2 * torch.sin(theta)))
+
+
+def se3_log(T: torch.Tensor) -> torch.Tensor:
+    """(4, 4) pose → twist (6,) = (ρ, ω), the inverse of `se3_exp`: scaling a twist and mapping it back
+    moves along the same screw motion, which is what repeating a fraction or a multiple of the last
+    frame's motion means (a vehicle that keeps turning at the same rate follows an arc, not a chord)."""
+    w = so3_log(T[:3, :3])
+    theta2 = (w * w).sum()
+    K = so3_hat(w)
+    eye = torch.eye(3, dtype=T.dtype, device=T.device)
+    if float(theta2) < 1e-12:
+        V_inv = eye - 0.5 * K
+    else:
+        theta = torch.sqrt(theta2)
+        coef = (1 - theta * torch.sin(theta) / (2 * (1 - torch.cos(theta)))) / theta2
+        V_inv = eye - 0.5 * K + coef * (K @ K)
+    return torch.cat((V_inv @ T[:3, 3], w))
+
+
+def scale_motion(T: torch.Tensor, factor: float) -> torch.Tensor:
+    """`T` to the power `factor` (4, 4): the same screw motion, `factor` times as far."""
+    return se3_exp(se3_log(T) * factor)

@@ -1,33 +1,73 @@
-"""The tracking step of the SLAM loop: constant-velocity prediction, then the field tracker.
+"""The tracking step of the SLAM loop: a motion prediction, the field tracker, and a check of the result.
 
-Keeps the estimated trajectory so far (the prediction needs the last two poses) and what each frame's
-tracking reported, so the pipeline only asks "where is this scan?".
+Keeps the estimated trajectory so far (the prediction needs the last two poses and their times) and how
+well each frame's scan fitted the map, so the pipeline only asks "where is this scan?". A scan whose
+tracked pose fits the map worse than the recent ones did is searched for (tracking/search.py) and tracked
+again from the best pose found; one that still does not fit is flagged, never returned silently.
 """
 
 from __future__ import annotations
 
+import dataclasses
+import statistics
+
 import numpy as np
 import torch
 
+from nfslam.geometry.deskew import sweep_motion
+from nfslam.geometry.transforms import se3_exp, se3_log
 from nfslam.geometry.voxel import voxel_downsample
 from nfslam.tracking.options import TrackingOptions
+from nfslam.tracking.search import motion_hypotheses, search_pose
 from nfslam.tracking.tracker import SignedDistanceField, Tracker, TrackResult
 
 
-def constant_velocity(poses: list[np.ndarray], origin: np.ndarray) -> np.ndarray:
-    """Next pose if the last relative motion repeats; the origin before any pose, the last pose after one."""
+def constant_velocity(
+    poses: list[np.ndarray],
+    origin: np.ndarray,
+    times: list[float] | None = None,
+    time: float | None = None,
+    roll_pitch_rate: float = 1.0,
+) -> np.ndarray:
+    """Next pose if the last relative motion repeats; the origin before any pose, the last pose after one.
+
+    With the frames' `times` and the next scan's `time`, the motion is scaled to the time since the last
+    scan (a dropped scan doubles the step the prediction takes, as a log that skips frames needs);
+    `roll_pitch_rate` is the fraction of the last roll and pitch rates that is repeated."""
     if not poses:
         return origin.copy()
     if len(poses) == 1:
         return poses[-1].copy()
+    return poses[-1] @ _velocity(poses, times, time, roll_pitch_rate)
+
+
+def _velocity(
+    poses: list[np.ndarray], times: list[float] | None, time: float | None, roll_pitch_rate: float = 1.0
+) -> np.ndarray:
+    """The last frame-to-frame motion (4×4), scaled to the interval before `time` where times are known,
+    its roll and pitch rates (about the sensor's x and y axes) scaled by `roll_pitch_rate`."""
     delta = np.linalg.inv(poses[-2]) @ poses[-1]
-    return poses[-1] @ delta
+    ratio = _time_ratio(times, time)
+    if ratio == 1.0 and roll_pitch_rate == 1.0:
+        return delta
+    xi = se3_log(torch.as_tensor(delta))
+    xi[3:5] *= roll_pitch_rate
+    return se3_exp(xi * ratio).numpy()
 
 
-def _translation(dx: float) -> np.ndarray:
-    T = np.eye(4)
-    T[0, 3] = dx
-    return T
+def _time_ratio(times: list[float] | None, time: float | None) -> float:
+    """(time − t[-1]) / (t[-1] − t[-2]), or 1 where the times are unknown or not increasing."""
+    if time is None or not times or len(times) < 2:
+        return 1.0
+    last, before = times[-1], times[-2]
+    if not (np.isfinite([time, last, before]).all() and last > before and time > last):
+        return 1.0
+    return float((time - last) / (last - before))
+
+
+def _metres_and_radians(steps: list[float]) -> list[float]:
+    """Search steps as configured (x, y in metres, then angles in degrees) in metres and radians."""
+    return [float(v) for v in steps[:2]] + [float(np.radians(v)) for v in steps[2:]]
 
 
 class FieldOdometry:
@@ -38,6 +78,8 @@ class FieldOdometry:
         self.tracker = Tracker(field, options)
         self.origin = np.eye(4) if origin is None else np.asarray(origin, dtype=np.float64)
         self.poses: list[np.ndarray] = []
+        self.times: list[float] = []
+        self.fits: list[float] = []  # fit cost of each trusted frame's scan at its pose
         self.device = getattr(field, "device", torch.device("cpu"))
 
     def tracking_points(self, points: np.ndarray, index: int) -> torch.Tensor:
@@ -51,39 +93,85 @@ class FieldOdometry:
             pts = pts[keep]
         return pts
 
-    def estimate(self, points: np.ndarray, index: int) -> tuple[np.ndarray, TrackResult | None]:
+    def reference_fit(self) -> float | None:
+        """Median fit cost of the last `fit_window` trusted frames (None before two): what a scan that is
+        where the tracker put it looks like in this map, here."""
+        recent = self.fits[-self.options.fit_window :]
+        return statistics.median(recent) if len(recent) >= 2 else None
+
+    def estimate(
+        self, points: np.ndarray, index: int, time: float | None = None
+    ) -> tuple[np.ndarray, TrackResult | None]:
         """The pose of the next scan (and the tracker's report; None for the first scan, which is the origin)."""
-        prediction = constant_velocity(self.poses, self.origin)
+        prediction = constant_velocity(self.poses, self.origin, self.times, time, self.options.roll_pitch_rate)
         if not self.poses:
             return prediction, None
+        o = self.options
         pts = self.tracking_points(points, index)
-        guesses = [prediction]
-        if len(self.poses) == 1:
-            # No velocity yet: a vehicle may already be moving at speed, farther than the field's truncation
-            # band reaches. Start also from a few forward/backward offsets (sensor x axis) and keep the best.
-            guesses += [prediction @ _translation(dx) for dx in self.options.first_frame_offsets]
-            guesses = self._most_promising(pts, guesses, self.options.first_frame_tracked)
-        results = [self.tracker.track(pts, torch.as_tensor(g)) for g in guesses]
-        best = min(results, key=lambda r: (bool(r.flags), r.residual / max(r.valid_ratio, 1e-6)))
-        return best.pose.cpu().numpy().astype(np.float64), best
+        result = self._tracked(pts, torch.as_tensor(prediction))
+        reference = self.reference_fit()
+        no_motion_yet = len(self.poses) == 1
+        # while the map is young its fits are poor at the true pose as well, so a failure does not stand
+        # out: search every frame until `young_frames` frames have been trusted
+        young = len(self.fits) < o.young_frames
+        poor = self._worse(result.fit, reference, o.search_ratio)
+        if o.search and (no_motion_yet or young or poor or result.flags):
+            velocity = None if no_motion_yet else _velocity(self.poses, self.times, time, o.roll_pitch_rate)
+            alternative = self._searched(pts, velocity, index, result.pose)
+            if not alternative.flags and (result.flags or alternative.fit < result.fit):
+                result = alternative
+        if not result.flags and self._worse(result.fit, reference, o.lost_ratio):
+            result = dataclasses.replace(result, flags="poor-fit")
+        return result.pose.cpu().numpy().astype(np.float64), result
 
-    def _most_promising(self, pts: torch.Tensor, guesses: list[np.ndarray], keep: int) -> list[np.ndarray]:
-        """The `keep` guesses whose starting residual per valid point is lowest (one field evaluation each).
+    def _worse(self, fit: float, reference: float | None, ratio: float) -> bool:
+        """`fit` is worse than the reference by the factor `ratio` and by the margin `fit_margin`."""
+        if reference is None:
+            return False
+        return fit > reference * ratio and fit > reference + self.options.fit_margin
 
-        The start does not pick the winner alone (the right guess ends with the most points in the map,
-        not always the lowest start), but on KITTI 00, the simulated tiny and town sequences the winner of
-        all five was among the best two at the start; tracking two instead of five saves 0.4–0.8 s once.
-        """
-        if keep <= 0 or keep >= len(guesses):
-            return guesses
-        score = []
-        for g in guesses:
-            residual, valid = self.tracker.robust_mean(
-                pts, torch.as_tensor(g, device=pts.device), self.tracker.levels_all
-            )
-            score.append(residual / max(valid, 1e-6))
-        order = sorted(range(len(guesses)), key=lambda i: score[i])
-        return [guesses[i] for i in sorted(order[:keep])]
+    def _tracked(self, pts: torch.Tensor, start: torch.Tensor, searched: bool = False) -> TrackResult:
+        """The tracker's result from `start`, with the scan's fit cost at the pose it returns."""
+        result = self.tracker.track(pts, start)
+        fit = float(self.tracker.fit_costs(pts, result.pose[None])[0])
+        return dataclasses.replace(result, fit=fit, searched=searched)
 
-    def accept(self, pose: np.ndarray) -> None:
+    def _searched(
+        self, pts: torch.Tensor, velocity: np.ndarray | None, index: int, tracked: torch.Tensor
+    ) -> TrackResult:
+        """Track again from the best pose the search finds around the last pose; the pose the tracker
+        reached from the prediction (`tracked`) is one of the hypotheses (it is often right in all but
+        one direction)."""
+        o = self.options
+        subset = pts
+        if pts.shape[0] > o.search_points:
+            g = torch.Generator().manual_seed(o.seed * 1_000_003 + index + 1)
+            subset = pts[torch.randperm(pts.shape[0], generator=g)[: o.search_points].to(pts.device)]
+        last = torch.as_tensor(self.poses[-1])
+        v = None if velocity is None else torch.as_tensor(velocity)
+        hypotheses = motion_hypotheses(last, v, o.search_scales, o.search_forward, o.search_yaws)
+        hypotheses = torch.cat((hypotheses, tracked.to(hypotheses)[None]))
+        steps = _metres_and_radians(o.search_steps)
+        min_steps = _metres_and_radians(o.search_min_steps)
+        found = search_pose(
+            lambda poses: self.tracker.fit_costs(subset, poses, o.search_levels),
+            hypotheses,
+            steps,
+            min_steps,
+            o.search_rounds,
+        )
+        return self._tracked(pts, found.pose, searched=True)
+
+    def sweep_motion(self, period: float) -> np.ndarray | None:
+        """The motion over one sensor sweep between the last two poses (None before two): before a scan is
+        tracked, the motion the prediction assumes; after, the motion the tracker found."""
+        if len(self.poses) < 2:
+            return None
+        return sweep_motion(self.poses[-2], self.poses[-1], self.times[-1] - self.times[-2], period)
+
+    def accept(self, pose: np.ndarray, time: float | None = None, result: TrackResult | None = None) -> None:
+        """Append the frame's pose (and its time); a trusted result's fit joins the reference."""
         self.poses.append(np.asarray(pose, dtype=np.float64))
+        self.times.append(float("nan") if time is None else float(time))
+        if result is not None and not result.flags and np.isfinite(result.fit):
+            self.fits.append(result.fit)

@@ -38,7 +38,39 @@ class TrackingOptions:
     max_correction: float = 2.0  # m; a correction larger than this from the prediction is a divergence
     max_residual_growth: float = 1.5  # final robust residual / initial one above this is a divergence
     min_hessian_eig: float = 1e-3  # gn: smallest eigenvalue of the normalised Hessian (degeneracy)
-    # m along the sensor's x axis: extra starting guesses for the second scan, when no velocity is known
-    first_frame_offsets: list[float] = field(default_factory=lambda: [0.5, 1.0, 1.5, -0.5])
-    first_frame_tracked: int = 2  # of those guesses and the prediction, track the best this many at the start (0: all)
+    # Fraction of the last frame's roll and pitch rates the motion prediction repeats. A vehicle's roll and
+    # pitch jitter about its attitude on the road instead of persisting (repeating a bump's 2° of pitch
+    # put the guess 2.9° off, outside the tracker's 1.5° basin), while its speed and yaw rate persist.
+    roll_pitch_rate: float = 0.0
+    # Pose search (tracking/search.py) where the prediction may lie outside the tracker's basin (about 2°
+    # of yaw): always for the second scan (no velocity yet), and whenever the tracked scan fits the map
+    # worse than the recent frames did. Its cost is the bounded robust cost over all points (`fit cost`:
+    # an off-map point costs 1), which falls towards the true pose from ±10° and ±3 m away.
+    search: bool = True
+    search_ratio: float = 1.2  # search when the fit cost exceeds the median of the last frames' × this
+    fit_window: int = 10  # frames the median fit cost is taken over
+    # frames searched whatever their fit while the map is young (a scan fits a map of one or two scans
+    # poorly even at its true pose, so a failure does not stand out: a cut starting in a 6°/frame turn
+    # was lost at its 4th frame)
+    young_frames: int = 6
+    # flag the pose ("poor-fit") when even the best pose found fits worse than that median × this
+    lost_ratio: float = 1.6
+    # ... and by at least this much (a fit cost is a mean in [0, 1]; a scan at its true pose in a mature
+    # street map costs 0.25-0.45): ratios of near-zero costs say nothing
+    fit_margin: float = 0.05
+    # hypotheses: the last frame's motion repeated this many times (0: stopped; 3-6: dropped scans) ...
+    search_scales: list[float] = field(default_factory=lambda: [0.0, 0.5, 1.0, 1.5, 2.0, 3.0, 4.0, 6.0])
+    # ... or, with no motion known yet, these forward moves (m; 3 m per frame is 108 km/h at 10 Hz) ...
+    search_forward: list[float] = field(default_factory=lambda: [0.0, 0.5, 1.0, 1.5, 2.0, 2.5, 3.0, 3.5, -0.5])
+    # ... each combined with these yaw offsets (degrees; a turn that began or ended since the last scan)
+    search_yaws: list[float] = field(default_factory=lambda: [-9.0, -6.0, -3.0, 0.0, 3.0, 6.0, 9.0])
+    # compass search from the best hypothesis: first steps along x, y (m), yaw, pitch, roll (degrees),
+    # halved when no move helps, down to the Gauss–Newton basin (min steps); at most this many rounds
+    search_steps: list[float] = field(default_factory=lambda: [0.5, 0.5, 1.5, 1.0, 1.0])
+    search_min_steps: list[float] = field(default_factory=lambda: [0.1, 0.1, 0.4, 0.3, 0.3])
+    search_rounds: int = 16
+    search_points: int = 1500  # of the tracking points, this many (a fixed subset) score the search
+    # levels (coarsest first) the search's cost uses: the coarsest alone falls smoothly towards the true
+    # pose over metres, where all levels' sharper minimum let a 3°-spaced grid settle 0.6 m off
+    search_levels: int = 1
     seed: int = 0

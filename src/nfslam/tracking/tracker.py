@@ -40,6 +40,8 @@ class TrackResult:
     residual: float  # final robust mean residual (m)
     initial_residual: float
     flags: str  # "" when tracking succeeded; else why it fell back to the prediction
+    fit: float = float("nan")  # the scan's fit cost at `pose` (`Tracker.fit_costs`), where the odometry took it
+    searched: bool = False  # the pose came from the pose search (tracking/search.py), not the prediction
 
 
 def robust_weights(r: torch.Tensor, kernel: str, scale: float) -> torch.Tensor:
@@ -162,6 +164,27 @@ class Tracker:
         r2 = sdf.double() ** 2
         cost = torch.where(valid & (sdf.abs() < o.max_residual), r2 / (k2 + r2), torch.ones_like(r2))
         return float(cost.mean()), (q, sdf, valid)
+
+    def fit_costs(
+        self, points: torch.Tensor, poses: torch.Tensor, levels: int | None = None, scale: float | None = None
+    ) -> torch.Tensor:
+        """(H,) the bounded robust cost of the scan `points` at each of `poses` (H, 4, 4), in one field
+        evaluation: the mean over ALL points of r²/(k² + r²), where a point outside the map or farther than
+        `max_residual` costs the maximum, 1. Unlike the tracker's residual over the points it used, this
+        does not improve when points fall off the map, so it ranks guesses far outside the Gauss–Newton
+        basin (where the truncated field is flat and gives no gradient) and says how well a scan fits."""
+        o = self.options
+        levels = self.levels_all if levels is None else levels
+        k = o.kernel_scale if scale is None else scale
+        poses = poses.to(points.device, torch.float64)
+        R = poses[:, :3, :3].to(points.dtype)
+        t = poses[:, :3, 3].to(points.dtype)
+        q = (points[None] @ R.transpose(1, 2) + t[:, None]).reshape(-1, 3)
+        with torch.no_grad():
+            sdf, valid = self.field.sdf(q, levels=levels)
+        r2 = sdf.double() ** 2
+        cost = torch.where(valid & (sdf.abs() < o.max_residual), r2 / (k * k + r2), torch.ones_like(r2))
+        return cost.reshape(poses.shape[0], -1).mean(dim=1)
 
     def _gauss_newton(self, points: torch.Tensor, pose: torch.Tensor) -> tuple[torch.Tensor, int, str]:
         """Levenberg–Marquardt: a step that raises the robust cost is refused and the damping raised;
