@@ -38,6 +38,7 @@ import dataclasses
 import hashlib
 import json
 import os
+import re
 import subprocess
 import sys
 import time
@@ -151,11 +152,14 @@ DRIVES = {
     "yaw6": Drive(yaw_deg=6.0),
     "yaw8": Drive(yaw_deg=8.0),
     "speed1": Drive(speed_mps=10.0),
-    # 2 and 3 m per frame through a 4°/frame curve at speed (braking from 30 m/s into a 15 m corner took
-    # -57 m/s², which no car does)
-    "speed2": cruising_turn(20.0, 4.0),
-    "speed3": cruising_turn(30.0, 4.0),
-    # every 2nd / 3rd scan of a 1 m-per-frame drive turning at 2° per frame: 2-3 m and 4-6° per fed step
+    # 2 and 3 m per frame on the street grid: the car brakes hard into the 15 m corner (about -20 and
+    # -57 m/s² at its peak), which no car does; the curve drives below take the turn at speed instead
+    "speed2": Drive(speed_mps=20.0, turn_radius_m=WIDE),
+    "speed3": Drive(speed_mps=30.0, turn_radius_m=WIDE),
+    # 2 and 3 m per frame through a 4°/frame curve taken at speed, and a 1 m-per-frame curve at 2° per
+    # frame whose every 2nd / 3rd scan is 2-3 m and 4-6° per fed step: driven as trajectory files
+    "curve2": cruising_turn(20.0, 4.0),
+    "curve3": cruising_turn(30.0, 4.0),
     "stride": cruising_turn(10.0, 2.0),
     "vib03": Drive(vibration_deg=0.3),
     "vib05": Drive(vibration_deg=0.5),
@@ -317,16 +321,19 @@ def build_cells() -> list[Cell]:
         Cell("vib05", "vibration", "vib05", every(1), {"vibration_deg": 0.5, "yaw_deg_per_frame": 4}),
         Cell("grade4", "grade", "grade4", every(1), {"grade": 0.04, "yaw_deg_per_frame": 4}),
         Cell("grade8", "grade", "grade8", every(1), {"grade": 0.08, "yaw_deg_per_frame": 4}),
-        Cell("every2", "stride", "stride", every(2), {"stride": 2, "yaw_deg_per_frame": 4, "m_per_frame": 2}),
-        Cell("every3", "stride", "stride", every(3), {"stride": 3, "yaw_deg_per_frame": 6, "m_per_frame": 3}),
-        # beyond the envelope: every 3rd scan of the 4°/frame drive is 12° and 3.7 m per fed step
-        Cell("every3_yaw4", "beyond", "yaw4", every(3), {"stride": 3, "yaw_deg_per_frame": 12}),
+        Cell("every2", "stride", "yaw4", every(2), {"stride": 2, "yaw_deg_per_frame": 8}),
+        Cell("every3", "stride", "yaw4", every(3), {"stride": 3, "yaw_deg_per_frame": 12}),
         Cell("turnstart4", "turn start", "yaw4", from_peak, {"start": "peak yaw rate", "yaw_deg_per_frame": 4}),
         Cell("turnstart6", "turn start", "yaw6", from_peak, {"start": "peak yaw rate", "yaw_deg_per_frame": 6}),
         Cell("gap_t", "gaps", "yaw4", gap_indices, {"gaps": "3x straight, 6x mid-turn", "times": True}),
         Cell("gap_not", "gaps", "yaw4", gap_indices, {"gaps": "3x straight, 6x mid-turn", "times": False}, True),
         Cell("distort_deskew", "distortion", "yaw6_distorted", every(1), {"yaw_deg_per_frame": 6}, False, "auto"),
         Cell("distort_raw", "distortion", "yaw6_distorted", every(1), {"yaw_deg_per_frame": 6}, False, "off"),
+        # the street around a trajectory file (simulate --trajectory): curves taken at speed
+        Cell("curve2", "trajectory", "curve2", every(1), {"m_per_frame": 2, "yaw_deg_per_frame": 4}),
+        Cell("curve3", "trajectory", "curve3", every(1), {"m_per_frame": 3, "yaw_deg_per_frame": 4}),
+        Cell("curve_every2", "trajectory", "stride", every(2), {"stride": 2, "yaw_deg_per_frame": 4, "m_per_frame": 2}),
+        Cell("curve_every3", "trajectory", "stride", every(3), {"stride": 3, "yaw_deg_per_frame": 6, "m_per_frame": 3}),
         Cell("kitti1", "kitti tiny", "kitti", every(1, 0, 25), {"frames": "0:25"}),
         Cell("kitti3", "kitti tiny", "kitti", every(3, 0, 25), {"frames": "0:25:3"}),
     ]
@@ -589,6 +596,48 @@ def print_table(records: list[dict], wall_s: float) -> None:
     )
 
 
+def markdown(doc: dict) -> str:
+    """The results file as a Markdown report: what ran, on what, and the table (bold: the better ATE)."""
+    m = doc.get("machine", {})
+    lines = [
+        "# Motion robustness: nfslam vs KISS-ICP on the same scans",
+        "",
+        f"Rendered from `eval/results/{Path(doc.get('out', 'motion.json')).name}` by "
+        "`python eval/bench_motion.py --render`; do not edit by hand.",
+        "",
+        f"- command: `{doc.get('command', '')}`",
+        f"- commit: `{(doc.get('git') or {}).get('commit', '')}`, {doc.get('date', '')}",
+        f"- machine: {m.get('cpu_cores', '?')} CPU cores, torch {m.get('torch', '?')}, "
+        f"device {m.get('device', 'cpu')}, {m.get('threads', '?')} thread(s); wall {doc.get('wall_s', 0) / 60:.0f} min",
+        "",
+        "| " + " | ".join(COLUMNS) + " |",
+        "|" + "|".join(["---"] + ["---:"] * (len(COLUMNS) - 1)) + "|",
+    ]
+    for r in doc.get("cells", []):
+        row = [re.sub(r"\[/?[a-z ]*\]", "", v) for v in table_row(r)]
+        if "skipped" not in r and r["nfslam_ate_m"] <= r["kiss_ate_m"]:
+            row[4] = f"**{row[4]}**"
+        elif "skipped" not in r:
+            row[5] = f"**{row[5]}**"
+        lines.append("| " + " | ".join(row) + " |")
+    lines += [
+        "",
+        f"Bad frame: relative pose error to the previous fed frame above {LOST_M} m or {LOST_DEG}°; silently lost: "
+        "bad and not flagged. PASS: nfslam's ATE ≤ KISS-ICP's and no frame silently lost; FLAGGED: worse, but "
+        "every bad frame flagged. fps: nfslam's track + map time. *: KISS-ICP deskewed, its ATE taken against "
+        "the ground truth at the end of the sweep (its pose's time).",
+        "",
+    ]
+    return "\n".join(lines)
+
+
+def merged(kept: list[dict], ran: list[dict], order: list[str]) -> list[dict]:
+    """`kept` cells with those of `ran` replacing their namesakes, in the benchmark's cell order (cells it no
+    longer has are dropped)."""
+    by_name = {c["cell"]: c for c in kept if c["cell"] in order} | {c["cell"]: c for c in ran}
+    return sorted(by_name.values(), key=lambda c: order.index(c["cell"]))
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--cells", help="comma-separated cell names (default: all)")
@@ -596,7 +645,16 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--work", type=Path, default=Path("/tmp/bench_motion"), help="simulated sequences cache")
     parser.add_argument("--out", type=Path, default=ROOT / "eval" / "results" / "motion.json")
     parser.add_argument("--threads", type=int, default=1, help="torch and KISS-ICP threads")
+    parser.add_argument("--render", action="store_true", help="only write the Markdown report of --out")
+    parser.add_argument(
+        "--update", action="store_true", help="keep the other cells of an existing --out, replacing those run"
+    )
     args = parser.parse_args(argv)
+    if args.render:
+        doc = json.loads(args.out.read_text())
+        args.out.with_suffix(".md").write_text(markdown({**doc, "out": str(args.out)}))
+        console.print(f"wrote {args.out.with_suffix('.md')}", highlight=False)
+        return
     cells = build_cells()
     if args.cells:
         wanted = args.cells.split(",")
@@ -607,17 +665,20 @@ def main(argv: list[str] | None = None) -> None:
     torch.set_num_threads(args.threads)
     base = load_run_config(PRESET)
     doc = {**header(args, base), "cells": []}
+    kept = json.loads(args.out.read_text())["cells"] if args.update and args.out.is_file() else []
     sims: dict[str, tuple[Path, SimConfig]] = {}
     t0 = time.perf_counter()
     for cell in cells:
         t = time.perf_counter()
         record = run_cell(cell, args, sims, base)
         doc["cells"].append(record)
+        doc["cells"] = merged(kept, doc["cells"], [c.name for c in build_cells()])
         doc["wall_s"] = time.perf_counter() - t0
         write_json(args.out, doc)
         console.print(f"{cell.name}: {time.perf_counter() - t:.0f} s  {progress_text(record)}", highlight=False)
     print_table(doc["cells"], doc["wall_s"])
-    console.print(f"wrote {args.out}", highlight=False)
+    args.out.with_suffix(".md").write_text(markdown({**doc, "out": str(args.out)}))
+    console.print(f"wrote {args.out} and {args.out.with_suffix('.md')}", highlight=False)
 
 
 if __name__ == "__main__":

@@ -79,7 +79,7 @@ class FieldOdometry:
         self.origin = np.eye(4) if origin is None else np.asarray(origin, dtype=np.float64)
         self.poses: list[np.ndarray] = []
         self.times: list[float] = []
-        self.fits: list[float] = []  # fit cost of each trusted frame's scan at its pose
+        self.fits: list[float] = []  # fit cost of each tracked frame's scan at its pose
         self.device = getattr(field, "device", torch.device("cpu"))
 
     def tracking_points(self, points: np.ndarray, index: int) -> torch.Tensor:
@@ -94,7 +94,7 @@ class FieldOdometry:
         return pts
 
     def reference_fit(self) -> float | None:
-        """Median fit cost of the last `fit_window` trusted frames (None before two): what a scan that is
+        """Median fit cost of the last `fit_window` tracked frames (None before two): what a scan that is
         where the tracker put it looks like in this map, here."""
         recent = self.fits[-self.options.fit_window :]
         return statistics.median(recent) if len(recent) >= 2 else None
@@ -170,8 +170,10 @@ class FieldOdometry:
         return sweep_motion(self.poses[-2], self.poses[-1], self.times[-1] - self.times[-2], period)
 
     def accept(self, pose: np.ndarray, time: float | None = None, result: TrackResult | None = None) -> None:
-        """Append the frame's pose (and its time); a trusted result's fit joins the reference."""
+        """Append the frame's pose (and its time); its fit joins the reference unless tracking failed
+        outright. A poor fit joins too: the median shrugs off a few, and where the scene itself fits worse
+        for longer (a street that opens up) the reference follows it instead of flagging every frame."""
         self.poses.append(np.asarray(pose, dtype=np.float64))
         self.times.append(float("nan") if time is None else float(time))
-        if result is not None and not result.flags and np.isfinite(result.fit):
+        if result is not None and result.flags in ("", "poor-fit") and np.isfinite(result.fit):
             self.fits.append(result.fit)

@@ -1,0 +1,118 @@
+"""Whole-loop speed of SLAM (track + map) on KITTI tiny: frames per second and ATE, per preset variant.
+
+    python eval/bench_fps.py [--root KITTI] [--preset kitti] [--rounds 3] [--out eval/results/fps.json]
+
+Runs the pipeline over all 25 scans of `../shared/data/kitti00_tiny` (SemanticKITTI poses as reference),
+`rounds` times, alternating the variants in one process so that they see the same machine state (its
+speed changes by up to 1.5x from minute to minute): the preset as it ships, and the same with the pose
+search off (`tracking.search: false`), which is the cost of the robustness checks. Run it alone: a second
+busy process slows torch's kernels many times over.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import os
+import platform
+import subprocess
+import sys
+import time
+from datetime import datetime, timezone
+from pathlib import Path
+
+import numpy as np
+import torch
+from rich.console import Console
+from rich.table import Table
+
+from nfslam.datasets import open_sequence
+from nfslam.evaluation.ate import TrajectoryPair, evaluate_pair
+from nfslam.pipeline import Pipeline
+from nfslam.runconfig import RunConfig, load_run_config
+
+ROOT = Path(__file__).resolve().parents[1]
+KITTI_TINY = ROOT / ".." / "shared" / "data" / "kitti00_tiny"
+console = Console()
+
+
+def variants(preset: str) -> dict[str, RunConfig]:
+    """The preset, and the preset without the pose search."""
+    config = load_run_config(preset)
+    off = dataclasses.replace(config, tracking=dataclasses.replace(config.tracking, search=False))
+    return {preset: config, f"{preset}, search off": off}
+
+
+def run_once(config: RunConfig, root: Path) -> dict:
+    """One SLAM run over the whole sequence: wall time with start-up, loop ms per frame, ATE."""
+    t0 = time.perf_counter()
+    sequence = open_sequence("kitti", root, "00", pose_source="semantickitti")
+    pipe = Pipeline(config, sequence)
+    poses, loop_ms, flagged = [], [], 0
+    for i in range(len(sequence)):
+        result = pipe.step(i)
+        poses.append(result.pose)
+        loop_ms.append(result.track_ms + result.map_ms)
+        flagged += result.flags != ""
+    wall = time.perf_counter() - t0
+    gt, est = (sequence.to_gt_file_frame(np.asarray(p)) for p in (sequence.gt_poses, poses))
+    pair = TrajectoryPair(gt=gt, est=est, name="kitti-00", method="nfslam")
+    ate = float(evaluate_pair(pair, "se3").ate["rmse"])
+    n = len(sequence)
+    return {"frames": n, "fps": n / (sum(loop_ms) / 1000.0), "wall_fps": n / wall, "ate_m": ate, "flagged": flagged}
+
+
+def machine() -> dict:
+    return {"cores": os.cpu_count(), "torch": torch.__version__, "threads": torch.get_num_threads(), "device": "cpu"}
+
+
+def commit() -> str:
+    out = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, cwd=ROOT)
+    return out.stdout.strip() or "unknown"
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--root", type=Path, default=KITTI_TINY)
+    parser.add_argument("--preset", default="kitti")
+    parser.add_argument("--rounds", type=int, default=3)
+    parser.add_argument("--out", type=Path, default=ROOT / "eval" / "results" / "fps.json")
+    args = parser.parse_args(argv)
+    if not (args.root / "sequences" / "00").is_dir():
+        sys.exit(f"error: {args.root}: no KITTI sequence 00 there")
+    configs = variants(args.preset)
+    runs: dict[str, list[dict]] = {name: [] for name in configs}
+    for _ in range(args.rounds):
+        for name, config in configs.items():
+            runs[name].append(run_once(config, args.root))
+    table = Table(title=f"KITTI 00 frames 0-24, whole loop, {args.rounds} rounds (median; range)")
+    for column in ("variant", "fps (track + map)", "fps (wall, start-up included)", "ATE m", "flagged"):
+        table.add_column(column, justify="left" if column == "variant" else "right")
+    summary = {}
+    for name, rows in runs.items():
+        fps, wall, ate = ([r[k] for r in rows] for k in ("fps", "wall_fps", "ate_m"))
+        summary[name] = {"fps_median": float(np.median(fps)), "wall_fps_median": float(np.median(wall)), "runs": rows}
+        table.add_row(
+            name,
+            f"{np.median(fps):.2f} ({min(fps):.2f}-{max(fps):.2f})",
+            f"{np.median(wall):.2f} ({min(wall):.2f}-{max(wall):.2f})",
+            f"{np.median(ate):.4f}",
+            str(rows[0]["flagged"]),
+        )
+    console.print(table)
+    doc = {
+        "benchmark": "fps",
+        "commit": commit(),
+        "date": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+        "machine": {**machine(), "platform": platform.platform()},
+        "command": " ".join(["python", *sys.argv]),
+        "results": summary,
+    }
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps(doc, indent=2) + "\n")
+    console.print(f"wrote {args.out}")
+
+
+if __name__ == "__main__":
+    main()
