@@ -190,8 +190,10 @@ class Pipeline:
         sweep = self.sweep_times(frame)
         labels = self.labels_of(frame)
         t0 = time.perf_counter()
-        pose, flags = self.track(index, self.deskewed(raw, sweep, index), frame.time)
-        points = self.deskewed(raw, sweep, index)  # with the motion just estimated
+        tracked = self.deskewed(raw, sweep, index)
+        pose, flags = self.track(index, tracked, frame.time)
+        # SLAM deskews again with the motion just estimated; given poses already gave the final motion
+        points = tracked if self.odometry is None else self.deskewed(raw, sweep, index)
         t1 = time.perf_counter()
         stats = self.map(points, pose, labels)
         if self.device.type == "cuda":

@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from nfslam.geometry.transforms import se3_exp, se3_log
+from nfslam.geometry.transforms import scale_motion, se3_exp, se3_log
 
 
 def deskew(points: np.ndarray, times: np.ndarray, motion: np.ndarray, reference: float) -> np.ndarray:
@@ -32,5 +32,4 @@ def sweep_motion(before: np.ndarray, after: np.ndarray, interval: float, period:
     delta = np.linalg.inv(before) @ after
     if not (np.isfinite(interval) and interval > 0) or abs(interval - period) < 1e-9:
         return delta
-    xi = se3_log(torch.as_tensor(delta, dtype=torch.float64))
-    return se3_exp(xi * (period / interval)).numpy()
+    return scale_motion(torch.as_tensor(delta, dtype=torch.float64), period / interval).numpy()

@@ -157,13 +157,16 @@ class Tracker:
         """Mean bounded robust cost over ALL points: unmapped or far points cost the kernel's maximum (1),
         so costs of two poses are comparable even where their valid sets differ; and the (q, sdf, valid)
         it was computed from, which the next linearisation reuses."""
-        o = self.options
         with torch.no_grad():
             q, sdf, valid = self._residuals(points, pose, levels)
-        k2 = scale**2
+        return float(self._bounded_cost(sdf, valid, scale).mean()), (q, sdf, valid)
+
+    def _bounded_cost(self, sdf: torch.Tensor, valid: torch.Tensor, scale: float) -> torch.Tensor:
+        """Per point r²/(k² + r²), and the maximum 1 where the point is off the map or beyond
+        `max_residual`: the one cost that the optimiser's steps and the fit check both use."""
         r2 = sdf.double() ** 2
-        cost = torch.where(valid & (sdf.abs() < o.max_residual), r2 / (k2 + r2), torch.ones_like(r2))
-        return float(cost.mean()), (q, sdf, valid)
+        inside = valid & (sdf.abs() < self.options.max_residual)
+        return torch.where(inside, r2 / (scale**2 + r2), torch.ones_like(r2))
 
     def fit_costs(
         self, points: torch.Tensor, poses: torch.Tensor, levels: int | None = None, scale: float | None = None
@@ -182,9 +185,7 @@ class Tracker:
         q = (points[None] @ R.transpose(1, 2) + t[:, None]).reshape(-1, 3)
         with torch.no_grad():
             sdf, valid = self.field.sdf(q, levels=levels)
-        r2 = sdf.double() ** 2
-        cost = torch.where(valid & (sdf.abs() < o.max_residual), r2 / (k * k + r2), torch.ones_like(r2))
-        return cost.reshape(poses.shape[0], -1).mean(dim=1)
+        return self._bounded_cost(sdf, valid, k).reshape(poses.shape[0], -1).mean(dim=1)
 
     def _gauss_newton(self, points: torch.Tensor, pose: torch.Tensor) -> tuple[torch.Tensor, int, str]:
         """Levenberg–Marquardt: a step that raises the robust cost is refused and the damping raised;
