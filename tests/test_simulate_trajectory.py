@@ -232,6 +232,27 @@ def test_bad_trajectory_input_is_one_line_naming_the_file(tmp_path: Path, kitti_
     assert done.returncode == 2 and "five_columns.txt" in done.stderr and "\n" not in done.stderr.strip()
 
 
+def test_the_street_goes_on_behind_the_first_pose_and_past_the_last(tmp_path: Path) -> None:
+    """A log starts mid-street: the first scan of a straight file sees façades behind the sensor as well
+    as ahead (without the leads it saw a world that begins at the sensor, and a scan taken 2 m on could
+    not tell how far it had moved), and the last scan sees them ahead."""
+    from nfslam.datasets.posefile import write_tum
+
+    n = 10
+    poses = np.tile(np.eye(4), (n, 1, 1))
+    poses[:, 0, 3] = 2.0 * np.arange(n)  # 20 m/s along x
+    tum = tmp_path / "straight.tum"
+    write_tum(tum, 0.1 * np.arange(n), poses)
+    simulate(tmp_path / "out", dataclasses.replace(PRESETS["tiny"], trajectory=str(tum), frames=None))
+    seq = open_sequence("kitti", tmp_path / "out", "00")
+    for k, sign in ((0, -1.0), (n - 1, 1.0)):
+        frame = seq[k]
+        building = frame.points[(frame.labels & 0xFFFF) == BUILDING]
+        beyond = building[sign * building[:, 0] > 15.0]  # behind the first pose, ahead of the last
+        # 9-10 % with the leads (the near façades hide most of the far ones); none without them
+        assert len(beyond) > 0.05 * len(building), (k, len(beyond), len(building))
+
+
 def test_tum_file_sets_the_clock(tmp_path: Path, kitti_trajectories: Path) -> None:
     """TUM rows are the sensor's poses with their own timestamps: times.txt and the poses follow them."""
     from nfslam.datasets.posefile import write_tum

@@ -1,6 +1,7 @@
 """A procedural street scene around a recorded path: the same primitives and classes as `scene.py`.
 
-The path is taken as a road's centre line. The ground is a height field through the road under the poses
+The path is taken as a road's centre line, which goes on straight for `_LEAD_M` before the first pose
+and after the last (a log starts and ends on a street, not at the edge of the world). The ground is a height field through the road under the poses
 (`heightfield.PathTerrain`), triangulated only within `GROUND_RADIUS_M` of the path. Along both sides stand
 poles at the kerb, trees on the sidewalk, parked cars in the kerb lane and buildings set back behind the
 sidewalk, with gaps; nothing is placed within its clearance of *any* part of the path, which is what opens
@@ -44,6 +45,8 @@ _SAMPLE_M = 0.5  # centre-line sample spacing
 _OBJECT_PAD_M = 25.0  # objects are meshed when within max range + this of a written pose
 _BUILDING_CELL_M = 4.0  # one candidate building per cell: many candidates, so rows fill up with gaps
 _CLEAR_TOL_M = 0.25  # sampled clearance checks are conservative by this much (sample spacing / 2)
+_LEAD_M = 100.0  # the road goes on this far straight before the file's first pose and after its last
+_LEAD_HEADING_M = 5.0  # the lead's direction: from the end pose to the first one this far along the path
 
 # Seed-sequence streams, one per use, so no two draws share a generator.
 _S_BUMPS, _S_GROUND, _S_BUILDING, _S_POLE, _S_TREE, _S_CAR = 4, 5, 11, 12, 13, 14
@@ -376,11 +379,34 @@ def _near(objects: np.ndarray, near: cKDTree, reach: float) -> list[int]:
     return np.flatnonzero(np.isfinite(near.query(objects, distance_upper_bound=reach)[0])).tolist()
 
 
+def with_leads(points: np.ndarray, length: float = _LEAD_M) -> np.ndarray:
+    """`points` (N×3, a path) with a straight, level lead of `length` metres before its first point and
+    after its last, along the path's heading over its first and last `_LEAD_HEADING_M`.
+
+    A recording starts and ends on a street that goes on: without the leads the first scan would see a
+    world that begins at the sensor (nothing behind it, every building ahead), an edge no real log has,
+    which makes the first scans' motion unobservable."""
+    ends = []
+    for path in (points, points[::-1]):
+        travel = np.linalg.norm(path[:, :2] - path[0, :2], axis=1)
+        far = np.flatnonzero(travel >= _LEAD_HEADING_M)
+        if len(far) == 0:  # a path shorter than that: no heading to go on
+            ends.append(path[:0])
+            continue
+        heading = (path[0, :2] - path[far[0], :2]) / travel[far[0]]
+        steps = np.arange(math.ceil(length), 0, -1, dtype=np.float64)
+        lead = np.repeat(path[:1], len(steps), axis=0)
+        lead[:, :2] += steps[:, None] * heading
+        ends.append(lead)
+    return np.concatenate([ends[0], points, ends[1][::-1]])
+
+
 def build_path_scene(cfg: SimConfig, sensor_xyz: np.ndarray, road: np.ndarray, cut: np.ndarray) -> Scene:
-    """The scene around a whole file's path (`sensor_xyz`, `road` under it, N×3), meshed near poses `cut`."""
-    line = CentreLine.from_positions(sensor_xyz[:, :2])
+    """The scene around a whole file's path (`sensor_xyz`, `road` under it, N×3), its leads included
+    (`with_leads`), meshed near poses `cut`."""
+    line = CentreLine.from_positions(with_leads(sensor_xyz)[:, :2])
     bumps = Terrain.random(np.random.default_rng([cfg.seed, _S_BUMPS]), 0.0, cfg.ground_bumps_m)
-    terrain = PathTerrain.fit(_densified(road), GROUND_RADIUS_M + cfg.max_range_m, bumps)
+    terrain = PathTerrain.fit(_densified(with_leads(road)), GROUND_RADIUS_M + cfg.max_range_m, bumps)
     near = cKDTree(sensor_xyz[cut, :2])
     b = _Builder(np.random.default_rng([cfg.seed, _S_GROUND]))
     cells = _ground_cells(line, near, cfg)
