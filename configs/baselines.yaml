@@ -1,16 +1,16 @@
-# Fixed baseline parameters, the same on every sequence (the paper's Table I protocol).
-# Read by `nfslam compare`; each key is documented in the README ("Baselines").
+# Fixed baseline parameters, the same on every sequence (the paper's Table I protocol), read by
+# `nfslam compare`; each key is defined in src/nfslam/baselines/settings.py.
 icp:                              # Open3D point-to-plane ICP, scan to previous scan
-  min_range: 1.5                  # m, range crop before registration
+  min_range: 1.5                  # m, range crop before registration (as nfslam's preprocess)
   max_range: 80.0                 # m
   voxel_size: 0.5                 # m, voxel down-sampling of both scans
   normal_radius: 1.5              # m, KD-tree hybrid search radius for the target's normals
   normal_max_nn: 30               # neighbours at most in that search
-  max_correspondence_distance: 1.0  # m
+  max_correspondence_distance: 1.0  # m; pairs farther apart are not matched
   max_iterations: 50
   relative_fitness: 1.0e-6        # ICP convergence criteria
   relative_rmse: 1.0e-6
-kiss_icp:                         # KISS-ICP 1.3.0, its own defaults
+kiss_icp:                         # KISS-ICP 1.3.0, its own defaults (as its paper runs it)
   min_range: 0.0
   max_range: 100.0
   deskew: auto                    # auto | on | off; auto: only when the loader has per-point times (KITTI: off)

@@ -5,16 +5,17 @@ base: paper
 mapping:
   iters: 15
   batch_size: 4096
-  voxel_size: 0.3
-  dilation_shape: cross
-  max_samples: 40960
-  target_voxel_size: 0.15
+  voxel_size: 0.3           # m; scan down-sampling before sampling: fewer points to sample from
+  dilation_shape: cross     # allocate neighbours along the axes only: fewer voxels to train and look up
+  max_samples: 40960        # samples per frame at most, drawn at random: bounds the frame's sampling cost
+  target_voxel_size: 0.15   # m; a sparser target cloud makes the nearest-point look-ups cheaper
+  # Samples per point: one fewer than the paper's near the surface and in free space.
   surface_samples: 2
   free_samples: 1
   behind_samples: 1
   replay:
-    points_per_frame: 1024
-tracking:                 # Gauss–Newton through the same coarse-to-fine schedule (see README "Tracking")
+    points_per_frame: 1024  # replayed points per frame, in proportion to the smaller batches
+tracking:                   # Gauss–Newton through the paper's coarse-to-fine level schedule
   optimizer: gn
-  schedule: [2, 2, 12]
-  gradient: central       # the field gradient by central differences (the paper preset: autograd)
+  schedule: [2, 2, 12]      # iterations with the 1, 2 and 3 coarsest levels active
+  gradient: central         # the field gradient by central differences (the paper preset: autograd)

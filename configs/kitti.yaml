@@ -1,26 +1,20 @@
-# KITTI-scale streets (HDL-64E, ~120 k points per scan): the finest level at 0.25 m as in the paper,
-# tracked with Gauss–Newton through the same coarse-to-fine level schedule. 30 mapping iterations per
-# frame (the fast preset's 15 left the young map too rough to track: 0.13 m vs 0.02 m ATE on KITTI 00
-# frames 0-24) and 3000 tracking points (8000 were slower and no more accurate).
-# Free-space and behind samples over the same range on both sides of the hit: with free space sampled
-# over 0.3-3 m in front and 0.1-0.4 m behind, the band around the surface held more samples behind it
-# and the fit put the surface 3 cm in front of the measured points; tracked from its true pose a scan of
-# the simulated town moved 21 mm up off the road (`eval/bench_tracking.py`), and SLAM on the town drifted
-# upwards by 0.3 % of the distance (ATE 0.11-0.73 m). Symmetric: -6 mm, town ATE 0.050 m.
-# A Gauss-Newton stage ends once a step gains less than 1.5 % of the cost (default 0.3 %): tracking
-# 164 -> 103 ms per KITTI scan, KITTI 00 0-24 ATE 0.015 -> 0.014 m, town 0.040 -> 0.037 m, 2.2 fps
-# over the town's 564 frames; 3 % went further (112 ms) but the town ended at 0.055 m.
+# KITTI-scale streets (HDL-64E, ~120 k points per scan): the fast preset's map and Gauss–Newton tracking
+# with the paper's 0.25 m finest level, more mapping per frame, and a symmetric sampling band.
 base: fast
 field:
-  resolution: 0.25
+  resolution: 0.25          # m; the paper's finest level for street scenes
 mapping:
-  iters: 30
-  max_samples: 49152
-  free_range: [0.1, 1.0]
-  behind_range: [0.1, 1.0]
+  iters: 30                 # fewer (the fast preset's 15) leave the young map too rough to track
+  max_samples: 49152        # samples per frame at most: fewer cost accuracy, more cost time
+  # Free-space and behind samples over the same range on both sides of the hit: where one side's band
+  # holds more samples near the surface, the fit pulls the surface that way (a few cm off the points).
+  free_range: [0.1, 1.0]    # m before the hit
+  behind_range: [0.1, 1.0]  # m behind the hit
 tracking:
   optimizer: gn
   schedule: [2, 2, 12]
+  # A Gauss–Newton stage ends once a step lowers the cost by less than 1.5 %: a third less tracking time
+  # than the default 0.3 % at the same accuracy; 3 % tracks the simulated town less well.
   converged_gain: 0.015
-  voxel_size: 0.6
-  max_points: 3000
+  voxel_size: 0.6           # m; scan down-sampling before tracking
+  max_points: 3000          # points per scan: more are slower and no more accurate, fewer less robust

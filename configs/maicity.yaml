@@ -3,5 +3,5 @@
 base: synthetic
 tracking:
   optimizer: gn
-  schedule: [2, 2, 12]
-  voxel_size: 0.4
+  schedule: [2, 2, 12]      # iterations with the 1, 2 and 3 coarsest levels active
+  voxel_size: 0.4           # m; scan down-sampling before tracking, finer than KITTI's for the finer map

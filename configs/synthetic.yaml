@@ -6,8 +6,8 @@ preprocess:
   max_range: 80.0
 field:
   resolution: 0.1
-  # Trilinear interpolation instead of the paper's concatenation: continuous across voxel faces, and
-  # measured better on the simulator's town (eval/bench_mapping.py; see the issue note).
+  # Trilinear interpolation instead of the paper's concatenation: continuous across voxel faces, which
+  # meshes the simulator's town better (eval/bench_mapping.py).
   corner_inputs: sum
 mapping:
   voxel_size: 0.1

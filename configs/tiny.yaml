@@ -1,7 +1,7 @@
 # CI and the built-in demo (`nfslam run` with no arguments): the simulator's tiny sequence in seconds per
 # frame on 2 CPU cores. Coarser than `synthetic` (finest level 0.2 m), the paper's concatenated corner
-# inputs (they track better than the summed ones: see the README's tracking figures), and enough mapping
-# iterations for the young map to track the next scans (12 per frame left 0.25 m ATE, 36 leave 0.01 m).
+# inputs (they track better than summed ones), and enough mapping iterations for the young map to track
+# the next scans (12 per frame track the tiny sequence to 0.25 m ATE, 36 to 0.01 m).
 base: synthetic
 field:
   resolution: 0.2

@@ -160,7 +160,7 @@ def quality(args: argparse.Namespace) -> None:
     ) as w:
         for i in range(start, stop):
             r = pipe.step(i)
-            w.add_frame(r.index, r.pose, r.track_ms, r.map_ms, r.points, r.flags)
+            w.add_frame(r.index, r.pose, r.track_ms, r.map_ms, r.points, r.flags, r.map_mib)
             ms.append(r.map_ms)
             if (i + 1 - start) % 50 == 0:
                 console.print(f"  {i + 1 - start} frames, {np.mean(ms[-50:]):.0f} ms/frame", highlight=False)

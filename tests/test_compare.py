@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import shutil
 from pathlib import Path
 
 from tests.conftest import run_cli
@@ -58,3 +59,38 @@ def test_compare_reruns_nfslam_made_with_another_preset(kitti_tiny: Path, tmp_pa
     default = run_cli(*args)  # KITTI's default preset, kitti: 30 iterations
     assert default.returncode == 0 and "ran: nfslam on kitti-00" in default.stderr, default.stderr
     assert iters() == 30
+
+
+def _scan_folder(kitti_tiny: Path, folder: Path, n: int = 5) -> Path:
+    """KITTI tiny's first `n` scans as a user's own recording: a folder of .bin files with the poses and
+    calibration beside them, and no sequence ids."""
+    seq = kitti_tiny / "sequences" / "00"
+    folder.mkdir()
+    for scan in sorted((seq / "velodyne").glob("*.bin"))[:n]:
+        shutil.copy(scan, folder / scan.name)
+    shutil.copy(seq / "calib.txt", folder / "calib.txt")
+    poses = (kitti_tiny / "poses" / "00.txt").read_text().splitlines()[:n]
+    (folder / "poses.txt").write_text("\n".join(poses) + "\n")
+    return folder
+
+
+def test_compare_on_a_folder_of_scans(kitti_tiny: Path, tmp_path: Path) -> None:
+    scans = _scan_folder(kitti_tiny, tmp_path / "drive")
+    out = tmp_path / "results"
+    result = run_cli("compare", "--dataset", "folder", "--root", scans, "-b", "icp", "-o", out, "--markdown")
+    assert result.returncode == 0, result.stderr
+    (row,) = parse_markdown_table(result.stdout)
+    # measured 0.190 m against the official poses (the reference test_compare_on_kitti_tiny finds ~0.3 m off)
+    assert row["Method"] == "icp" and float(row["folder-drive ATE [m]"].strip("*")) < 0.25, row
+    assert "ran: icp on folder-drive" in result.stderr
+    assert (out / "folder-drive-icp" / "metrics.json").is_file()
+
+
+def test_compare_that_would_run_nothing_is_an_error(kitti_tiny: Path, tmp_path: Path) -> None:
+    scans = _scan_folder(kitti_tiny, tmp_path / "drive", n=2)
+    out = tmp_path / "results"
+    for option, problem in (("--seq", "names no sequence"), ("--baselines", "names no method")):
+        result = run_cli("compare", "--dataset", "folder", "--root", scans, option, " , ", "-o", out)
+        assert result.returncode == 2, result.stderr
+        assert len(result.stderr.strip().splitlines()) == 1 and problem in result.stderr, result.stderr
+    assert not out.exists()

@@ -38,6 +38,7 @@ class FrameResult:
     points: int  # points after preprocessing
     flags: str  # e.g. "given_pose"
     stats: MapStats
+    map_mib: float = 0.0  # the map's memory (field and mapper state) after this frame
 
 
 def resolve_device(name: str) -> torch.device:
@@ -207,7 +208,12 @@ class Pipeline:
             points=len(points),
             flags=flags,
             stats=stats,
+            map_mib=self.map_memory_mib(),
         )
+
+    def map_memory_mib(self) -> float:
+        """MiB held by the map: the field's tables and indices and the mapper's state (replay included)."""
+        return (self.field.memory_bytes() + self.mapper.memory_bytes()) / 2**20
 
     def run(self, frames: Iterable[int], on_frame: Callable[[FrameResult], None] | None = None) -> int:
         """Process `frames` in order, handing each result to `on_frame`; returns the count done."""

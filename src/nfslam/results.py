@@ -5,7 +5,8 @@ A run lives in `results/<dataset>-<seq>-<method>[-tag]/`:
 - `poses_kitti.txt`: one 3×4 row per frame, in the frame of the dataset's own ground-truth file
   (`Sequence.to_gt_file_frame`), so `evo_ape kitti <gt file> poses_kitti.txt` works without conversion;
 - `poses_tum.txt`: the same poses with the sequence's timestamps (`t x y z qx qy qz qw`);
-- `timings.csv`: `frame,track_ms,map_ms,points,flags`, one row per frame;
+- `timings.csv`: `frame,track_ms,map_ms,points,flags,map_mib`, one row per frame (`map_mib`: the map's
+  memory after the frame, 0 for methods without a map; files without the column still read);
 - `run.yaml`: how to re-open the dataset (loader, absolute root, sequence, loader options, frame range
   `[start, stop)`), the method, tag, fully resolved config, package versions, status and times. A run on a
   strided view (`--frames a:b:step`) records the view: `options.frames: a:b:step`, its name
@@ -49,9 +50,10 @@ POSES_TUM = "poses_tum.txt"
 TIMINGS = "timings.csv"
 MESH = "mesh.ply"
 METRICS = "metrics.json"
-TIMING_COLUMNS = ("frame", "track_ms", "map_ms", "points", "flags")
+TIMING_COLUMNS = ("frame", "track_ms", "map_ms", "points", "flags", "map_mib")
 STATUSES = ("running", "complete", "interrupted", "failed")
-RUN_FILES = (RUN_FILE, POSES_KITTI, POSES_TUM, TIMINGS, MESH, METRICS, "ate.png", "checkpoint.pt")
+CHECKPOINT_FILE = "checkpoint.pt"  # nfslam.checkpoint.CHECKPOINT, named here without importing torch
+RUN_FILES = (RUN_FILE, POSES_KITTI, POSES_TUM, TIMINGS, MESH, METRICS, "ate.png", CHECKPOINT_FILE)
 _VERSIONED = {
     "nfslam": ("nfslam",),
     "torch": ("torch",),
@@ -204,10 +206,8 @@ class RunWriter:
         if resume_frames is not None:
             self._reopen(config, int(resume_frames))
             return
-        existing = [self.run_dir / f for f in RUN_FILES if (self.run_dir / f).exists()]
-        if existing and not overwrite:
-            what = _describe_existing(self.run_dir)
-            raise InputError(self.run_dir, f"already holds a run ({what}); pass overwrite to replace it")
+        check_run_dir(self.run_dir, overwrite=overwrite)
+        existing = _existing_run_files(self.run_dir)
         self.run_dir.mkdir(parents=True, exist_ok=True)
         for f in existing:
             f.unlink()
@@ -268,6 +268,7 @@ class RunWriter:
         map_ms: float = 0.0,
         points: int = 0,
         flags: str = "",
+        map_mib: float = 0.0,
     ) -> None:
         """Record frame `index`'s pose (4×4 `T_world_lidar`, nfslam's LiDAR world) and its timings.
 
@@ -301,7 +302,7 @@ class RunWriter:
         self._tum.write(buf.getvalue())
         row = io.StringIO()
         csv.writer(row, lineterminator="\n").writerow(
-            [index, f"{float(track_ms):.3f}", f"{float(map_ms):.3f}", int(points), flags]
+            [index, f"{float(track_ms):.3f}", f"{float(map_ms):.3f}", int(points), flags, f"{float(map_mib):.3f}"]
         )
         self._timings.write(row.getvalue())
         self.count += 1
@@ -343,6 +344,36 @@ class RunWriter:
 
     def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: Any) -> None:
         self.close("complete" if exc_type is None else "interrupted")
+
+
+def check_run_dir(run_dir: Path, overwrite: bool = False, resume: bool = False) -> None:
+    """An InputError when `run_dir` cannot take a new run (with `resume`: has no checkpoint to continue).
+
+    `nfslam run` calls it before any work starts, so that a conflict costs nothing and changes nothing;
+    `RunWriter` checks a new run again. The message names the two flags that settle a conflict."""
+    run_dir = Path(run_dir)
+    if overwrite and resume:
+        raise InputError(None, "give --overwrite (start again) or --resume (continue), not both")
+    if run_dir.exists() and not run_dir.is_dir():
+        raise InputError(run_dir, "exists and is not a directory")
+    if resume and not (run_dir / CHECKPOINT_FILE).is_file():
+        raise InputError(
+            run_dir / CHECKPOINT_FILE, "no checkpoint to resume from (the run wrote none yet); --overwrite starts again"
+        )
+    if not (resume or overwrite) and _existing_run_files(run_dir):
+        raise InputError(run_dir, _conflict(run_dir))
+
+
+def _conflict(run_dir: Path) -> str:
+    """What `run_dir` holds and the flag that settles it: --resume only where a run left a checkpoint."""
+    what = _describe_existing(run_dir)
+    if (run_dir / CHECKPOINT_FILE).is_file():
+        return f"already holds an unfinished run ({what}): pass --resume to continue it or --overwrite to replace it"
+    return f"already holds a run ({what}): pass --overwrite to replace it (--resume continues only an unfinished run)"
+
+
+def _existing_run_files(run_dir: Path) -> list[Path]:
+    return [run_dir / f for f in RUN_FILES if (run_dir / f).exists()]
 
 
 def _describe_existing(run_dir: Path) -> str:
@@ -442,9 +473,10 @@ def _read_timings(run_dir: Path) -> dict[str, np.ndarray]:
     if not rows:
         return {}
     header = rows[0]
-    if tuple(header) != TIMING_COLUMNS:
+    if tuple(header) not in (TIMING_COLUMNS, TIMING_COLUMNS[:-1]):  # runs written before map_mib existed
         raise InputError(path, f"header is {','.join(header)}, expected {','.join(TIMING_COLUMNS)}")
-    body = [r for r in rows[1:] if len(r) == len(header)]  # a killed run may leave a partial last line
+    # a killed run may leave a partial last line; an old run resumed since has rows one column longer
+    body = [r[: len(header)] for r in rows[1:] if len(r) >= len(header)]
     cols = list(zip(*body, strict=True)) if body else [() for _ in header]
     try:
         return {
@@ -453,6 +485,7 @@ def _read_timings(run_dir: Path) -> dict[str, np.ndarray]:
             "map_ms": np.array(cols[2], dtype=np.float64),
             "points": np.array(cols[3], dtype=np.int64),
             "flags": np.array(cols[4], dtype=str),
+            "map_mib": np.array(cols[5] if len(cols) > 5 else [0.0] * len(cols[0]), dtype=np.float64),
         }
     except ValueError as exc:
         raise InputError(path, f"unreadable row: {exc}") from None

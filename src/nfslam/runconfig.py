@@ -1,4 +1,4 @@
-"""The run configuration: one typed tree, loaded from a YAML preset in `configs/` plus CLI overrides.
+"""The run configuration: one typed tree, loaded from a YAML preset (`configs/`) plus CLI overrides.
 
 Sections: `dataset` (loader options), `preprocess` (what every method, ours and the baselines, does to a
 scan before using it), `field` (the neural map) and `mapping` (its training), and `device`. Later sections
@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass, field
+from importlib import resources
 from pathlib import Path
 from typing import Any, Literal
 
@@ -16,13 +17,26 @@ from nfslam.config import from_dict, load_yaml, merge, to_dict
 from nfslam.errors import InputError
 from nfslam.tracking.options import TrackingOptions
 
-CONFIG_DIR = Path(__file__).resolve().parents[2] / "configs"
+# The presets' package: the build maps the repository's top-level `configs/` onto it (pyproject.toml), so
+# a wheel carries them as `nfslam/configs/` and an editable install reads the checkout's `configs/`.
+PRESET_PACKAGE = "nfslam.configs"
+
+
+def preset_dir() -> Path:
+    """The folder holding the shipped presets, wherever this package is installed.
+
+    Found through `importlib.resources` rather than beside the source tree, which a wheel does not have.
+    It must be a folder on disk: presets are read (and recorded, and extended with `base:`) by path."""
+    found = resources.files(PRESET_PACKAGE)
+    if not isinstance(found, Path) or not found.is_dir():
+        raise InputError(None, f"the installed presets ({found}) are not a folder on disk")
+    return found
 
 
 @dataclass
 class DatasetOptions:
     # Which ground-truth file is the reference for KITTI: the official poses/NN.txt or SemanticKITTI's
-    # sequences/NN/poses.txt (they differ by ~0.3 m ATE on the first frames of 00; see shared/data/README).
+    # sequences/NN/poses.txt (they differ by ~0.3 m ATE on the first frames of 00).
     pose_source: Literal["official", "semantickitti"] = "official"
     # KITTI's HDL-64E vertical-angle correction (0.205°, as KISS-ICP/PIN-SLAM apply it). None: on for real
     # KITTI, off for the simulator's output (which has no such error).
@@ -132,8 +146,8 @@ class SemanticOptions:
     embedding_dim: int = 8
     feature_dim: int = 8  # semantic features per corner, per level (the geometry keeps field.feature_dim)
     hidden_dim: int = 32  # neurons per hidden layer of each level's semantic MLP
-    # "ce": cross-entropy over the class scores (the default: +8 mIoU on KITTI 00 0:5, +1.5 on the simulator,
-    # README "Measured figures"); "mse": the paper's loss, MSE to the encoded label (one-hot / class code).
+    # "ce": cross-entropy over the class scores (the default: 8 mIoU points above "mse" on KITTI 00 0:5, 1.5
+    # on the simulator); "mse": the paper's loss, MSE to the encoded label (one-hot / class code).
     # No loss weight: the semantic tables and MLPs share no parameter with the geometry, and Adam normalises
     # each parameter's step, so a weight beside the SDF loss would change nothing.
     loss: Literal["mse", "ce"] = "ce"
@@ -192,15 +206,16 @@ class RunConfig:
 
 
 def resolve_config_path(name_or_path: str | Path) -> Path:
-    """A path to a YAML file, or the name of a preset in `configs/` (`kitti` → configs/kitti.yaml)."""
+    """A path to a YAML file, or the name of a shipped preset (`kitti` → configs/kitti.yaml)."""
     path = Path(name_or_path)
     if path.suffix in (".yaml", ".yml") or path.exists():
         if not path.is_file():
             raise InputError(path, "config file does not exist")
         return path
-    preset = CONFIG_DIR / f"{name_or_path}.yaml"
+    presets = preset_dir()
+    preset = presets / f"{name_or_path}.yaml"
     if not preset.is_file():
-        known = ", ".join(sorted(p.stem for p in CONFIG_DIR.glob("*.yaml")))
+        known = ", ".join(sorted(p.stem for p in presets.glob("*.yaml")))
         raise InputError(preset, f"no preset named '{name_or_path}' (presets: {known})")
     return preset
 

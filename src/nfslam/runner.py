@@ -74,7 +74,9 @@ def run_pipeline(
     try:
         for index in range(first, stop):
             result = pipeline.step(index)
-            writer.add_frame(result.index, result.pose, result.track_ms, result.map_ms, result.points, result.flags)
+            writer.add_frame(
+                result.index, result.pose, result.track_ms, result.map_ms, result.points, result.flags, result.map_mib
+            )
             outcome.frames_done += 1
             outcome.step_ms.append(result.track_ms + result.map_ms)
             outcome.flagged += result.flags not in ("", "given_pose")

@@ -11,7 +11,7 @@ from pathlib import Path
 from typing import Literal
 
 from nfslam.config import from_dict, load_yaml
-from nfslam.runconfig import CONFIG_DIR
+from nfslam.runconfig import preset_dir
 
 
 @dataclass
@@ -51,10 +51,14 @@ class BaselineSettings:
     kiss_icp: KissIcpSettings = field(default_factory=KissIcpSettings)
 
 
-DEFAULT_FILE = CONFIG_DIR / "baselines.yaml"
+DEFAULT_NAME = "baselines.yaml"  # beside the nfslam presets, shipped with the package
 
 
 def load_baseline_settings(path: Path | None = None) -> BaselineSettings:
-    path = path or DEFAULT_FILE
-    data = load_yaml(path) if Path(path).is_file() or path is not DEFAULT_FILE else {}
+    """The settings in `path`, or in the shipped baselines.yaml (whose absence leaves the defaults above)."""
+    if path is None:
+        path = preset_dir() / DEFAULT_NAME
+        data = load_yaml(path) if path.is_file() else {}
+    else:
+        data = load_yaml(path)
     return from_dict(BaselineSettings, data, path)

@@ -13,6 +13,7 @@ import typer
 from nfslam import __version__
 from nfslam.cli.console import err_console
 from nfslam.errors import InputError
+from nfslam.interrupts import sigterm_as_interrupt
 
 app = typer.Typer(
     name="nfslam",
@@ -50,10 +51,12 @@ def main() -> None:
     """Entry point: run the app; bad input becomes `error: <file>: <problem>` and exit code 2.
 
     Typer's standalone mode handles usage errors (exit 2) and `--help` itself; everything a command
-    raises propagates here, where only `InputError` and Ctrl-C are turned into messages.
+    raises propagates here, where only `InputError` and Ctrl-C are turned into messages. SIGTERM raises
+    as Ctrl-C does, so that a run stopped either way ends as `status: interrupted` (typer exits 130).
     """
     try:
-        app()
+        with sigterm_as_interrupt():
+            app()
     except InputError as exc:
         err_console.print(f"[bold red]error:[/] {exc}", highlight=False, soft_wrap=True)
         sys.exit(2)

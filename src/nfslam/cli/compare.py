@@ -37,7 +37,15 @@ METHODS = ("kiss-icp", "icp", "nfslam")
 def compare(
     dataset: DatasetOpt = "kitti",
     root: RootOpt = None,
-    seq: Annotated[str, typer.Option("--seq", "-s", help="Sequences, comma-separated: 00,05.")] = "00",
+    seq: Annotated[
+        str | None,
+        typer.Option(
+            "--seq",
+            "-s",
+            help="Sequences, comma-separated: 00,05. Default: the loader's own (KITTI 00, MaiCity 01; the folder "
+            "loader's --root is its one sequence).",
+        ),
+    ] = None,
     baselines: Annotated[
         str, typer.Option("--baselines", "-b", help=f"Methods, comma-separated: {', '.join(METHODS)}.")
     ] = "kiss-icp,icp",
@@ -65,14 +73,9 @@ def compare(
     from nfslam.runner import default_preset
 
     style = table_style(markdown, csv)
-    methods = [m.strip() for m in baselines.split(",") if m.strip()]
-    unknown = [m for m in methods if m not in METHODS]
-    if unknown or not methods:
-        raise InputError(None, f"unknown method '{unknown[0] if unknown else ''}' (use {', '.join(METHODS)})")
+    methods = _methods(baselines)
     opened = [
-        open_from_cli(dataset, root, s.strip(), pose_source, vertical_correction, gt_poses, calib)
-        for s in seq.split(",")
-        if s.strip()
+        open_from_cli(dataset, root, s, pose_source, vertical_correction, gt_poses, calib) for s in _sequence_ids(seq)
     ]
     selections = [select_frames(sequence, frames) for sequence in opened]  # a:b:step: strided views
     sequences = [sequence for sequence, _ in selections]
@@ -115,6 +118,28 @@ def compare(
         err_console.print(f"reused existing runs (--rerun to redo): {', '.join(reused)}")
     for label, why in failed.items():
         err_console.print(f"[yellow]could not run[/] {label}: {why}")
+
+
+def _methods(text: str) -> list[str]:
+    """--baselines as a list of known methods; an InputError for an unknown one or for none at all."""
+    methods = [m.strip() for m in text.split(",") if m.strip()]
+    if not methods:
+        raise InputError(None, f"--baselines '{text}' names no method (use {', '.join(METHODS)})")
+    unknown = [m for m in methods if m not in METHODS]
+    if unknown:
+        raise InputError(None, f"unknown method '{unknown[0]}' (use {', '.join(METHODS)})")
+    return methods
+
+
+def _sequence_ids(text: str | None) -> list[str | None]:
+    """--seq as a list; not given, the loader's default sequence ([None]: the folder loader has no ids, its
+    root is the sequence). Given but naming none (`--seq ""`) is an error, not an empty comparison."""
+    if text is None:
+        return [None]
+    ids = [s.strip() for s in text.split(",") if s.strip()]
+    if not ids:
+        raise InputError(None, f"--seq '{text}' names no sequence (give ids such as 00,05, or leave it out)")
+    return ids
 
 
 def _complete(run_dir: Path, sequence: Sequence, span: tuple[int, int], config: dict | None = None) -> bool:

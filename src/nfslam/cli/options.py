@@ -91,7 +91,7 @@ def parse_frames(text: str | None, n: int) -> range:
 
 def select_frames(sequence: Sequence, text: str | None) -> tuple[Sequence, tuple[int, int]]:
     """What a command runs on for `--frames`: the sequence and `[start, stop)` for a:b (step 1, so run
-    directories and run.yaml stay as they always were), or a strided view and all of its frames."""
+    directories and run.yaml name no stride), or a strided view and all of its frames."""
     rows = parse_frames(text, len(sequence))
     if rows.step == 1:
         return sequence, (rows.start, rows.stop)
@@ -109,8 +109,8 @@ ConfigOpt = Annotated[
     typer.Option(
         "--config",
         "-c",
-        help="nfslam preset: a name in configs/ (kitti, maicity, synthetic, synthetic-map, tiny, paper, fast) "
-        "or a YAML file. "
+        help="nfslam preset, shipped with the package (configs/): kitti, maicity, synthetic, synthetic-map, tiny, "
+        "paper, fast; or a YAML file (`base: PRESET` extends one). "
         "Default: kitti for KITTI, maicity for MaiCity, synthetic otherwise.",
     ),
 ]

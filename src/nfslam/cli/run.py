@@ -141,7 +141,7 @@ def run(
     tiny preset (made once, in a cache folder), SLAM with the tiny preset, a mesh, and their evaluation.
     """
     from nfslam.pipeline import FrameResult, check_semantic_input, given_poses, resolve_device
-    from nfslam.results import run_dir_name
+    from nfslam.results import check_run_dir, run_dir_name
     from nfslam.runconfig import load_run_config
     from nfslam.runner import default_preset, run_pipeline
 
@@ -191,6 +191,8 @@ def run(
     sequence = selected
     method = METHOD_SLAM if known is None else METHOD_MAP
     run_dir = output / run_dir_name(sequence, method, tag)
+    check_run_dir(run_dir, overwrite, resume)  # before the progress bar and the pipeline: a conflict costs nothing
+    resumed = _resume_point(run_dir) - start if resume else 0
     gt = sequence.gt_poses
 
     progress = Progress(
@@ -219,10 +221,7 @@ def run(
             ate = f"ATE {np.sqrt(np.mean(np.square(errors))):.3f} m (no alignment)" if errors else ""
             progress.update(task, advance=1, frame=result.index, fps=done / max(elapsed, 1e-9), ate=ate)
 
-        if resume:
-            from nfslam.checkpoint import CHECKPOINT, load_checkpoint
-
-            progress.update(task, completed=int(load_checkpoint(run_dir / CHECKPOINT)["next_frame"]) - start)
+        progress.update(task, completed=resumed)
         outcome = run_pipeline(
             cfg, sequence, run_dir, (start, stop), method, poses=known, tag=tag, overwrite=overwrite,
             resume=resume, checkpoint_every=checkpoint_every, mesh=mesh, mesh_resolution=mesh_resolution,
@@ -259,6 +258,13 @@ def run(
     console.print(table)
     if demo:
         _demo_summary(run_dir)
+
+
+def _resume_point(run_dir: Path) -> int:
+    """The frame a resumed run continues from; an unreadable checkpoint fails here, before any work."""
+    from nfslam.checkpoint import CHECKPOINT, load_checkpoint
+
+    return int(load_checkpoint(run_dir / CHECKPOINT)["next_frame"])
 
 
 DEMO_CACHE = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "nfslam"

@@ -1,19 +1,20 @@
 """A procedural street scene around a recorded path: the same primitives and classes as `scene.py`.
 
-The path is taken as a road's centre line, which goes on straight for `_LEAD_M` before the first pose
-and after the last (a log starts and ends on a street, not at the edge of the world). The ground is a height field through the road under the poses
-(`heightfield.PathTerrain`), triangulated only within `GROUND_RADIUS_M` of the path. Along both sides stand
-poles at the kerb, trees on the sidewalk, parked cars in the kerb lane and buildings set back behind the
-sidewalk, with gaps; nothing is placed within its clearance of *any* part of the path, which is what opens
-junctions where the path crosses itself or turns into another street.
+The path is taken as a road's centre line, which goes on straight for `_LEAD_M` before the first pose and
+after the last (a log starts and ends on a street, not at the edge of the world). The ground is a height
+field through the road under the poses (`heightfield.PathTerrain`), triangulated only within
+`GROUND_RADIUS_M` of the path. Along both sides stand poles at the kerb, trees on the sidewalk, parked cars
+in the kerb lane and buildings set back behind the sidewalk, with gaps; nothing is placed within its
+clearance of *any* part of the path, which is what opens junctions where the path crosses itself or turns
+into another street.
 
-Placement is world-fixed, so a place looks the same on every visit: each kind of object has a grid of
-cells; every centre-line sample offers a candidate at the object's offset on each side, and a cell keeps
-the one candidate nearest to a point hashed from the cell; candidates that break clearances or overlap a
+Placement is world-fixed, so a place looks the same on every visit: each kind of object has a grid of cells;
+every centre-line sample offers a candidate at the object's offset on each side, and a cell keeps the one
+candidate nearest to a point hashed from the cell; candidates that break clearances or overlap a
 higher-priority neighbour (priority also hashed from the cell) are dropped. Each object's sizes and looks
 come from a generator keyed by its cell. The layout is decided over the whole file, and only what lies
-within sensor range of the written cut is meshed, so a cut of a trajectory sees the same world as the
-full run.
+within sensor range of the written cut is meshed, so a cut of a trajectory sees the same world as the full
+run.
 """
 
 from __future__ import annotations

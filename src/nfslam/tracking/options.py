@@ -39,8 +39,8 @@ class TrackingOptions:
     max_residual_growth: float = 1.5  # final robust residual / initial one above this is a divergence
     min_hessian_eig: float = 1e-3  # gn: smallest eigenvalue of the normalised Hessian (degeneracy)
     # Fraction of the last frame's roll and pitch rates the motion prediction repeats. A vehicle's roll and
-    # pitch jitter about its attitude on the road instead of persisting (repeating a bump's 2° of pitch
-    # put the guess 2.9° off, outside the tracker's 1.5° basin), while its speed and yaw rate persist.
+    # pitch jitter about its attitude on the road instead of persisting (repeating a bump's pitch rate can
+    # put the guess outside the tracker's 1.5° basin), while its speed and yaw rate persist.
     roll_pitch_rate: float = 0.0
     # Pose search (tracking/search.py) where the prediction may lie outside the tracker's basin (about 2°
     # of yaw): always for the second scan (no velocity yet), and whenever the tracked scan fits the map
@@ -50,8 +50,7 @@ class TrackingOptions:
     search_ratio: float = 1.2  # search when the fit cost exceeds the median of the last frames' × this
     fit_window: int = 10  # frames the median fit cost is taken over
     # frames searched whatever their fit while the map is young (a scan fits a map of one or two scans
-    # poorly even at its true pose, so a failure does not stand out: a cut starting in a 6°/frame turn
-    # was lost at its 4th frame)
+    # poorly even at its true pose, so a failure does not stand out: a start inside a fast turn needs it)
     young_frames: int = 6
     # flag the pose ("poor-fit") when even the best pose found fits worse than that median × this
     lost_ratio: float = 1.6
