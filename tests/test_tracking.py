@@ -67,6 +67,31 @@ def test_recovers_half_metre_five_degrees_on_exact_sdf(optimizer: str, schedule:
     assert result.residual < result.initial_residual
 
 
+@pytest.mark.parametrize("optimizer", ["gn", "gd"], ids=["gauss-newton", "gradient-descent"])
+def test_far_from_the_world_origin_tracks_as_near_it(optimizer: str) -> None:
+    """The same room and scan 3 km from the world origin (a long sequence's later frames): the result is
+    the same as at the origin, not flagged degenerate. A twist turning about the world origin couples
+    rotation with metres of translation there, which made a well-constrained scan look degenerate."""
+    offset = torch.tensor([2400.0, -1800.0, 30.0])
+
+    class FarRoomField(RoomField):
+        def sdf(self, points, levels=None):
+            return super().sdf(points - offset.to(points), levels)
+
+    shift = torch.eye(4, dtype=torch.float64)
+    shift[:3, 3] = offset.double()
+    true = se3_exp(torch.tensor([1.0, -0.5, 1.5, 0.0, 0.0, 0.3], dtype=torch.float64))
+    scan = room_scan(true)
+    start = perturbation(0.5, 5.0) @ true
+    options = TrackingOptions(optimizer=optimizer, schedule=[3, 3, 6] if optimizer == "gn" else [20, 20, 40],
+                              lr=0.02, lr_rotation=0.005, kernel_scale=0.3)  # fmt: skip
+    near = Tracker(RoomField(), options).track(scan, start)
+    far = Tracker(FarRoomField(), options).track(scan, shift @ start)
+    assert far.flags == near.flags == ""
+    t_err, r_err = pose_error(torch.linalg.inv(shift) @ far.pose, near.pose)
+    assert t_err < 1e-3 and r_err < 1e-2, (t_err, r_err)
+
+
 def test_falls_back_to_prediction_outside_the_map() -> None:
     class EmptyField(RoomField):
         def sdf(self, points, levels=None):

@@ -53,6 +53,18 @@ def se3_exp(xi: torch.Tensor) -> torch.Tensor:
     return T
 
 
+def about_point(T: torch.Tensor, pivot: torch.Tensor) -> torch.Tensor:
+    """The motion `T` (..., 4, 4), whose rotation turns about the origin, turned about `pivot` (3,) instead:
+    C·T·C⁻¹ with C the translation to `pivot`. A pose increment applied on the left (world frame) rotates
+    the sensor about the world origin; hundreds of metres from it, a small rotation then also moves the
+    sensor by metres and the rotation and translation columns of a Jacobian are nearly collinear. About
+    the sensor's own position they are not. Differentiable (autograd flows through it)."""
+    pivot = pivot.to(T)
+    out = T.clone()
+    out[..., :3, 3] = T[..., :3, 3] + pivot - (T[..., :3, :3] @ pivot[..., None])[..., 0]
+    return out
+
+
 def so3_log(R: torch.Tensor) -> torch.Tensor:
     """(3, 3) rotation → rotation vector (3,), the inverse of `so3_exp` for angles below π."""
     cos = ((torch.trace(R) - 1) / 2).clamp(-1.0, 1.0)

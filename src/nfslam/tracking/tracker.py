@@ -21,7 +21,7 @@ from typing import Protocol
 
 import torch
 
-from nfslam.geometry.transforms import se3_exp, transform_points
+from nfslam.geometry.transforms import about_point, se3_exp, transform_points
 from nfslam.geometry.voxel import voxel_keys
 from nfslam.tracking.options import TrackingOptions
 
@@ -208,7 +208,8 @@ class Tracker:
             for _ in range(n):
                 iterations += 1
                 if system is None:
-                    system = self._linearise(centre, self._gradient(centre[0], levels), scale)
+                    pivot = pose[:3, 3].clone()  # the twist turns about the sensor, not the world origin
+                    system = self._linearise(centre, self._gradient(centre[0], levels), scale, pivot)
                     if isinstance(system, str):
                         return pose, iterations, system
                 H, b, diag = system
@@ -220,7 +221,7 @@ class Tracker:
                         1.0, o.max_step_translation / max(t_norm, 1e-12), o.max_step_rotation / max(r_norm, 1e-12)
                     )
                     delta = delta * shrink
-                    candidate = se3_exp(delta) @ pose
+                    candidate = about_point(se3_exp(delta), pivot) @ pose
                 new_cost, evaluated = self._robust_cost(points, candidate, levels, scale)
                 if new_cost <= cost:
                     gain = cost - new_cost
@@ -237,9 +238,12 @@ class Tracker:
                         break
         return pose, iterations, ""
 
-    def _linearise(self, centre: tuple, gradient: tuple, scale: float):
+    def _linearise(self, centre: tuple, gradient: tuple, scale: float, pivot: torch.Tensor):
         """(H, b, diag) of the weighted Gauss–Newton system from the residuals `centre` = (q, sdf, valid)
-        and the field gradient `gradient` = (∇sdf, valid) there, or the failure flag."""
+        and the field gradient `gradient` = (∇sdf, valid) there, or the failure flag. The twist's rotation
+        turns about `pivot` (the sensor's position, see `about_point`): about the world origin the
+        normalised Hessian of a well-constrained scan 270 m away from it had an eigenvalue below
+        `min_hessian_eig`, and every frame beyond was flagged degenerate and left at the prediction."""
         o = self.options
         q, sdf, valid = centre
         grad, grad_valid = gradient
@@ -249,7 +253,7 @@ class Tracker:
                 return "few-valid"
             r = sdf[use].double()
             g = grad[use].double()
-            qq = q[use].double()
+            qq = q[use].double() - pivot.to(q.device, torch.float64)
             J = torch.cat((g, torch.cross(qq, g, dim=1)), dim=1)  # (M, 6)
             w = robust_weights(r, o.robust_kernel, scale)
             H = (J * w[:, None]).T @ J
@@ -268,15 +272,16 @@ class Tracker:
         xr = torch.zeros(3, dtype=torch.float64, device=pose.device, requires_grad=True)
         optimiser = torch.optim.Adam([{"params": [xt], "lr": o.lr}, {"params": [xr], "lr": o.lr_rotation}])
         base = pose
+        pivot = base[:3, 3].clone()  # the twist turns about the sensor (see `about_point`)
         iterations = 0
         for stage, (levels, n) in enumerate(self.schedule):
             scale = self._stage_scale(stage)
             for _ in range(n):
                 iterations += 1
-                current = se3_exp(torch.cat((xt, xr))) @ base
+                current = about_point(se3_exp(torch.cat((xt, xr))), pivot) @ base
                 optimiser.zero_grad()
                 if o.gradient == "central":
-                    flag = self._twist_gradient(points, current.detach(), levels, scale, xt, xr)
+                    flag = self._twist_gradient(points, current.detach(), levels, scale, (xt, xr), pivot)
                     if flag:
                         return current.detach(), iterations, flag
                 else:
@@ -290,21 +295,28 @@ class Tracker:
                     loss = (w * r * r).sum() / w.sum()
                     loss.backward()
                 optimiser.step()
-        return (se3_exp(torch.cat((xt, xr))) @ base).detach(), iterations, ""
+        return (about_point(se3_exp(torch.cat((xt, xr))), pivot) @ base).detach(), iterations, ""
 
     def _twist_gradient(
-        self, points: torch.Tensor, pose: torch.Tensor, levels: int, scale: float, xt: torch.Tensor, xr: torch.Tensor
+        self,
+        points: torch.Tensor,
+        pose: torch.Tensor,
+        levels: int,
+        scale: float,
+        twist: tuple[torch.Tensor, torch.Tensor],
+        pivot: torch.Tensor,
     ) -> str:
         """Set the gradient of the robust loss with respect to the twist (xt, xr) from the field gradient by
         central differences (the Jacobian Gauss–Newton uses: Jᵀ W r), not through autograd, whose
         within-voxel slope left gradient descent stalled 20-60 cm off from 0.5 m + 2°; Adam's step does
         not depend on the gradient's scale, so the loss's normalisation is left out. Returns a failure
-        flag, or ""."""
+        flag, or "". The twist (xt, xr) turns about `pivot`."""
         with torch.no_grad():
             centre = self._residuals(points, pose, levels)
-        system = self._linearise(centre, self._gradient(centre[0], levels), scale)
+        system = self._linearise(centre, self._gradient(centre[0], levels), scale, pivot)
         if isinstance(system, str):
             return system
         b = system[1]
+        xt, xr = twist
         xt.grad, xr.grad = b[:3].clone(), b[3:].clone()
         return ""
