@@ -104,7 +104,8 @@ def test_falls_back_to_prediction_outside_the_map() -> None:
 
 
 def test_degenerate_geometry_is_flagged() -> None:
-    """A floor alone cannot fix x, y or yaw: Gauss–Newton must notice instead of drifting."""
+    """A floor alone cannot fix x, y or yaw: Gauss–Newton must notice and flag it, and correct the pose only
+    along what the floor fixes."""
 
     class FloorField(RoomField):
         def sdf(self, points, levels=None):
@@ -112,9 +113,16 @@ def test_degenerate_geometry_is_flagged() -> None:
 
     g = torch.Generator().manual_seed(1)
     floor = torch.cat((torch.rand((3000, 2), generator=g) * 20 - 10, torch.full((3000, 1), -1.7)), dim=1)
-    start = se3_exp(torch.tensor([0.0, 0.0, 1.7, 0.0, 0.0, 0.0], dtype=torch.float64))
+    start = se3_exp(torch.tensor([0.4, -0.3, 1.9, 0.02, -0.01, 0.1], dtype=torch.float64))  # 20 cm high, tilted
     result = Tracker(FloorField(), TrackingOptions()).track(floor, start)
     assert result.flags == "degenerate"
+    # what the floor does constrain is corrected (height, roll, pitch: the sensor level, 1.7 m up) ...
+    assert abs(float(result.pose[2, 3]) - 1.7) < 0.01
+    assert abs(float(result.pose[2, 0])) < 1e-3 and abs(float(result.pose[2, 1])) < 1e-3
+    # ... and what it does not (x, y, yaw) stays where the prediction put it, not somewhere at random
+    np.testing.assert_allclose(result.pose[:2, 3].numpy(), start[:2, 3].numpy(), atol=0.02)
+    yaw = math.atan2(float(result.pose[1, 0]), float(result.pose[0, 0]))
+    assert abs(yaw - math.atan2(float(start[1, 0]), float(start[0, 0]))) < 1e-3
 
 
 @pytest.fixture(scope="module")

@@ -32,6 +32,9 @@ class SignedDistanceField(Protocol):
     def sdf(self, points: torch.Tensor, levels: int | None = None) -> tuple[torch.Tensor, torch.Tensor]: ...
 
 
+DEGENERATE = "degenerate"  # the flag of a scan that does not constrain every direction of its pose
+
+
 @dataclass
 class TrackResult:
     pose: torch.Tensor  # (4, 4) float64 T_world_lidar
@@ -122,16 +125,17 @@ class Tracker:
         pose, iterations, flags = step(points, initial)
         residual, valid = self.robust_mean(points, pose, levels_all)
         correction = float(torch.linalg.norm(pose[:3, 3] - initial[:3, 3]))
-        if not flags:
+        if flags in ("", DEGENERATE):
             if valid < o.min_valid_ratio:
                 flags = "few-valid"
             elif correction > o.max_correction:
                 flags = "diverged"
             elif residual > o.max_residual_growth * start_residual:
                 flags = "residual-growth"
-        if flags:
+        if flags not in ("", DEGENERATE):
             return TrackResult(initial, iterations, valid, residual, start_residual, flags)
-        return TrackResult(pose, iterations, valid, residual, start_residual, "")
+        # a degenerate scan keeps the start pose only along the directions it does not constrain
+        return TrackResult(pose, iterations, valid, residual, start_residual, flags)
 
     def _spatial_order(self, points: torch.Tensor, pose: torch.Tensor) -> torch.Tensor:
         """The points sorted by the key of the finest voxel they fall in at `pose`, the order of the grid's
@@ -199,7 +203,7 @@ class Tracker:
         until the points had moved 5 cm saved a third of the tracking time but doubled the ATE on KITTI 00
         0–24 and quadrupled it on the simulated tiny sequence: the gradient is re-taken at every step.)"""
         o = self.options
-        iterations = 0
+        iterations, degenerate = 0, False
         for stage, (levels, n) in enumerate(self.schedule):
             lam = o.damping
             scale = self._stage_scale(stage)
@@ -212,9 +216,9 @@ class Tracker:
                     system = self._linearise(centre, self._gradient(centre[0], levels), scale, pivot)
                     if isinstance(system, str):
                         return pose, iterations, system
-                H, b, diag = system
+                    degenerate |= system[3] is not None
                 with torch.no_grad():
-                    delta = -torch.linalg.solve(H + lam * torch.diag(diag), b)
+                    delta = self._solve(system, lam)
                     # trust region: at most max_step_translation metres and max_step_rotation radians
                     t_norm, r_norm = float(delta[:3].norm()), float(delta[3:].norm())
                     shrink = min(
@@ -236,11 +240,27 @@ class Tracker:
                     refusals += 1
                     if refusals >= o.max_refusals:
                         break
-        return pose, iterations, ""
+        return pose, iterations, DEGENERATE if degenerate else ""
+
+    @staticmethod
+    def _solve(system: tuple, lam: float) -> torch.Tensor:
+        """The damped Gauss–Newton step (6,) of `system` = (H, b, diag, basis). With a `basis` (the
+        normalised Hessian's well-conditioned eigenvectors, 6×k) the step is solved in their span only and
+        is zero along the directions the scan does not constrain (a corridor's length, a plain's x, y and
+        yaw), which keep the starting pose instead of noise; the constrained ones are still corrected."""
+        H, b, diag, basis = system
+        if basis is None:
+            return -torch.linalg.solve(H + lam * torch.diag(diag), b)
+        d = torch.sqrt(diag)
+        Hn = H / (d[:, None] * d[None, :])
+        reduced = basis.T @ Hn @ basis + lam * torch.eye(basis.shape[1], dtype=H.dtype, device=H.device)
+        return (basis @ -torch.linalg.solve(reduced, basis.T @ (b / d))) / d
 
     def _linearise(self, centre: tuple, gradient: tuple, scale: float, pivot: torch.Tensor):
-        """(H, b, diag) of the weighted Gauss–Newton system from the residuals `centre` = (q, sdf, valid)
-        and the field gradient `gradient` = (∇sdf, valid) there, or the failure flag. The twist's rotation
+        """(H, b, diag, basis) of the weighted Gauss–Newton system from the residuals `centre` = (q, sdf,
+        valid) and the field gradient `gradient` = (∇sdf, valid) there, or the failure flag; `basis` is
+        None, or where the normalised Hessian has eigenvalues below `min_hessian_eig` (a degenerate scan)
+        the eigenvectors of the others, to which `_solve` confines the step. The twist's rotation
         turns about `pivot` (the sensor's position, see `about_point`): about the world origin the
         normalised Hessian of a well-constrained scan 270 m away from it had an eigenvalue below
         `min_hessian_eig`, and every frame beyond was flagged degenerate and left at the prediction."""
@@ -260,9 +280,12 @@ class Tracker:
             b = (J * w[:, None]).T @ r
             diag = torch.diagonal(H).clamp_min(1e-12)
             Hn = H / torch.sqrt(diag[:, None] * diag[None, :])
-            if float(torch.linalg.eigvalsh(Hn)[0]) < o.min_hessian_eig:
-                return "degenerate"
-        return H, b, diag
+            eigenvalues, vectors = torch.linalg.eigh(Hn)
+            good = eigenvalues >= o.min_hessian_eig
+            if not bool(good.any()):
+                return DEGENERATE
+            basis = None if bool(good.all()) else vectors[:, good]
+        return H, b, diag, basis
 
     def _gradient_descent(self, points: torch.Tensor, pose: torch.Tensor) -> tuple[torch.Tensor, int, str]:
         o = self.options
@@ -283,7 +306,8 @@ class Tracker:
                 if o.gradient == "central":
                     flag = self._twist_gradient(points, current.detach(), levels, scale, (xt, xr), pivot)
                     if flag:
-                        return current.detach(), iterations, flag
+                        # gd has no confined step: a degenerate scan keeps the start pose whole
+                        return (base if flag == DEGENERATE else current.detach()), iterations, flag
                 else:
                     q = points @ current[:3, :3].T.float() + current[:3, 3].float()
                     sdf, valid = self.field.sdf(q, levels=levels)
@@ -316,6 +340,8 @@ class Tracker:
         system = self._linearise(centre, self._gradient(centre[0], levels), scale, pivot)
         if isinstance(system, str):
             return system
+        if system[3] is not None:
+            return DEGENERATE
         b = system[1]
         xt, xr = twist
         xt.grad, xr.grad = b[:3].clone(), b[3:].clone()
