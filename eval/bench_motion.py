@@ -670,7 +670,7 @@ def main(argv: list[str] | None = None) -> None:
     t0 = time.perf_counter()
     for cell in cells:
         t = time.perf_counter()
-        record = run_cell(cell, args, sims, base)
+        record = {**run_cell(cell, args, sims, base), "commit": git_info()["commit"]}  # cells may mix commits
         doc["cells"].append(record)
         doc["cells"] = merged(kept, doc["cells"], [c.name for c in build_cells()])
         doc["wall_s"] = time.perf_counter() - t0

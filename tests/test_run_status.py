@@ -94,7 +94,14 @@ def _start_run(root: Path, config: Path, out: Path) -> subprocess.Popen:
         stderr=subprocess.PIPE,
         text=True,
         env={**os.environ, "COLUMNS": "200"},
+        # as a foreground run gets Ctrl-C: a suite started in the background (`make test &`) ignores SIGINT,
+        # and its children inherit that, which would leave nothing to test
+        preexec_fn=_default_sigint,
     )
+
+
+def _default_sigint() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
 def _wait_for_first_frame(process: subprocess.Popen, poses: Path, timeout: float = 120.0) -> None:
