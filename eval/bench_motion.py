@@ -58,7 +58,7 @@ from nfslam.baselines import load_baseline_settings, make_odometry
 from nfslam.datasets import Frame, Sequence, StridedSequence, open_sequence
 from nfslam.evaluation.ate import TrajectoryPair, evaluate_pair
 from nfslam.pipeline import Pipeline
-from nfslam.results import package_versions
+from nfslam.results import atomic_write_text, package_versions
 from nfslam.runconfig import RunConfig, load_run_config
 from nfslam.simulate import SimConfig, simulate
 from nfslam.simulate.trajectory import build_route, frame_times
@@ -543,11 +543,9 @@ def header(args: argparse.Namespace, config: RunConfig) -> dict:
 
 
 def write_json(path: Path, doc: dict) -> None:
-    """Write `doc` (atomically: a reader never sees half a file)."""
+    """Write `doc` atomically (`results.atomic_write_text`): a reader never sees half a file."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(doc, indent=1) + "\n")
-    tmp.replace(path)
+    atomic_write_text(path, json.dumps(doc, indent=1) + "\n")
 
 
 # -- output -------------------------------------------------------------------------------------------------

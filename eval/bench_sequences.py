@@ -37,6 +37,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from bench_motion import git_info, write_json  # eval/ is on the path: run as a script or by render_report
 
 from nfslam.results import Run, read_metrics
 
@@ -238,13 +239,6 @@ def plot(records: list[dict], folder: Path) -> list[Path]:
     return paths
 
 
-def git_info() -> dict:
-    def git(*cmd: str) -> str:
-        return subprocess.run(["git", *cmd], cwd=ROOT, capture_output=True, text=True, check=False).stdout.strip()
-
-    return {"commit": git("rev-parse", "HEAD"), "changed_files": git("status", "--porcelain").splitlines()}
-
-
 def header() -> dict:
     return {
         "benchmark": "sequences",
@@ -313,13 +307,6 @@ def markdown(doc: dict) -> str:
             )
     lines += ["", "![map memory](../figures/sequences_memory.png) ![time per frame](../figures/sequences_time.png)", ""]
     return "\n".join(lines)
-
-
-def write_json(path: Path, doc: dict) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(doc, indent=1) + "\n")
-    tmp.replace(path)
 
 
 def main() -> None:
