@@ -5,8 +5,8 @@
 #                                    sampled at 400 points per m²; the ground truth is what all 40 frames saw)
 #   kitti_tiny 0:25 (kitti preset):  ATE 0.0142 m against the SemanticKITTI poses (KISS-ICP: 0.031 m,
 #                                    ICP: 0.132 m; the tiny preset: 0.0243 m in 1.6x the time)
-# Session 8 shortened sim_tiny from 40 frames (ATE 0.0104 m, C-L1 0.131 m) and moved KITTI to its own
-# preset, to keep the suite under 10 minutes when the machine runs slow (9:49 at its slowest before).
+# sim_tiny runs 25 of the sequence's 40 frames and KITTI its own preset, so that the suite stays under
+# 10 minutes on a slow 2-core machine.
 # Bounds are about twice the measured figure (the Chamfer-L1 1.6x): other CPUs and builds round differently.
 sim_tiny:
   preset: tiny

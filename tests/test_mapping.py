@@ -121,11 +121,27 @@ def test_only_the_coarsest_level_learns_in_the_first_iterations(world) -> None:
         assert torch.equal(field.features[k].detach()[: n[k]], before[k][: n[k]])
         assert all(torch.equal(p, q) for p, q in zip(field.decoders[k].parameters(), decoders[k], strict=True))
         three = Mapper(field, _options(iters=50))
-    assert [three._active_levels(i) for i in (0, 16, 17, 33, 34, 49)] == [1, 1, 2, 2, 3, 3]
+    assert [three.active_levels(i, three.options.iters) for i in (0, 16, 17, 33, 34, 49)] == [1, 1, 2, 2, 3, 3]
 
 
 def _surface_error(field: NeuralField, probe: torch.Tensor) -> float:
     return float(field.sdf(probe)[0].detach().abs().mean())
+
+
+def test_the_first_scan_gets_its_own_iteration_budget(world) -> None:
+    """The first scan alone is the map the second is tracked against: `first_frame_iters` fits it closer,
+    and the frames after it are back to `iters`."""
+    scan, pose = _scan(world, 0.0)
+    probe = torch.from_numpy(scan[::10] + pose[:3, 3]).float()
+    errors = []
+    for first in (0, 60):
+        field = NeuralField(0.1, 3)
+        mapper = Mapper(field, _options(iters=6, first_frame_iters=first))
+        assert mapper.frame_iters() == (first or 6)
+        mapper.update(scan, pose)
+        assert mapper.frame_iters() == 6
+        errors.append(_surface_error(field, probe))
+    assert errors[1] < 0.5 * errors[0]
 
 
 def test_mapping_street_b_leaves_street_a_nearly_unchanged(world) -> None:

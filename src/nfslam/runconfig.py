@@ -88,6 +88,10 @@ class MappingOptions:
     """Training the field from one scan with a known pose (`nfslam.mapping.Mapper`)."""
 
     iters: int = 50  # optimisation iterations per frame (paper: 50)
+    # Iterations for the first frame (0: `iters`). The next scans are tracked against a map made from
+    # this one scan alone; a field fitted with the per-frame budget is too rough there, and the pitch and
+    # height errors of those first steps stay in the whole trajectory.
+    first_frame_iters: int = 0
     batch_size: int = 16384  # samples per iteration; 0 = all of the frame's samples
     voxel_size: float = 0.2  # m; scan down-sampling before sampling
     dilation: int = 1  # voxels allocated around each newly observed voxel, at every level

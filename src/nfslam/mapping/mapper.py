@@ -325,9 +325,14 @@ class Mapper:
             out.append(_LevelData(rows=unique, local=local, weights=weights, found=found.float()))
         return out
 
-    def _active_levels(self, iteration: int) -> int:
+    def frame_iters(self) -> int:
+        """Optimisation iterations for the frame being mapped: `first_frame_iters` for the first one."""
+        opt = self.options
+        return opt.first_frame_iters if self.frames == 0 and opt.first_frame_iters > 0 else opt.iters
+
+    def active_levels(self, iteration: int, iters: int) -> int:
         """Coarse to fine: level k joins at iteration k · iters / K (equal intervals, paper Sec. 3.B)."""
-        n, iters = self.field.num_levels, self.options.iters
+        n = self.field.num_levels
         return min(n, 1 + (iteration * n) // max(iters, 1))
 
     def _map_loss(self, pred: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
@@ -370,7 +375,8 @@ class Mapper:
         cursor = n  # forces a fresh permutation at the first iteration
         loss_value = float("nan")
         clock.lap("setup")
-        for it in range(opt.iters):
+        iters = self.frame_iters()
+        for it in range(iters):
             if cursor + batch > n:
                 # One gather per pass over the samples, then every batch is a contiguous slice (a view):
                 # the same batches as indexing with perm[cursor:cursor + batch] at every iteration, at a
@@ -385,7 +391,7 @@ class Mapper:
                 cursor = 0
             window = slice(cursor, cursor + batch)
             cursor += batch
-            active = self._active_levels(it)
+            active = self.active_levels(it, iters)
             pred = target.new_zeros(batch)
             for k in range(active):
                 corners, weights, found = (t[window] for t in shuffled[k])
