@@ -34,8 +34,8 @@ from rich.console import Console
 from rich.table import Table
 
 from nfslam.datasets import open_sequence
-from nfslam.pipeline import Pipeline
-from nfslam.runconfig import config_dict, load_run_config
+from nfslam.pipeline import FrameResult, Pipeline
+from nfslam.runconfig import load_run_config
 
 if TYPE_CHECKING:
     import open3d as o3d
@@ -143,32 +143,36 @@ def memory(args: argparse.Namespace) -> None:
 def quality(args: argparse.Namespace) -> None:
     from nfslam.evaluation.mesh_metrics import MeshEvalOptions, evaluate_mesh
     from nfslam.mesh import write_mesh
-    from nfslam.results import RunWriter, run_dir_name
+    from nfslam.results import run_dir_name
+    from nfslam.runner import run_pipeline
 
     overrides: dict = {}
     if args.resolution:
         overrides["field"] = {"resolution": args.resolution}
-    pipe = _pipeline(args.preset, args.root, overrides, profile=False)
-    seq = pipe.sequence
+    cfg = load_run_config(args.preset, overrides)
+    seq = open_sequence("kitti", args.root, "00")
     start, stop = (int(v) if v else d for v, d in zip(args.frames.split(":"), (0, len(seq)), strict=True))
     stop = min(stop, len(seq))
-    run_dir = args.out / run_dir_name(seq, "nfslam-map", f"bench-{args.preset}")
+    tag = f"bench-{args.preset}"
+    run_dir = args.out / run_dir_name(seq, "nfslam-map", tag)
     t0 = time.perf_counter()
-    ms = []
-    with RunWriter(
-        run_dir, seq, "nfslam-map", config_dict(pipe.config), (start, stop), f"bench-{args.preset}", True
-    ) as w:
-        for i in range(start, stop):
-            r = pipe.step(i)
-            w.add_frame(r.index, r.pose, r.track_ms, r.map_ms, r.points, r.flags, r.map_mib)
-            ms.append(r.map_ms)
-            if (i + 1 - start) % 50 == 0:
-                console.print(f"  {i + 1 - start} frames, {np.mean(ms[-50:]):.0f} ms/frame", highlight=False)
-        res = pipe.field.resolution
-        # The preset's `mesh` section (mask level, growth) applies, as in `nfslam run --mesh`.
-        meshes = {"full": pipe.mesh(res), "coarse level only": pipe.mesh(res, levels=1)}
-        w.write_mesh(meshes["full"])
-    write_mesh(meshes["coarse level only"], run_dir / "mesh_coarse.ply")
+    ms: list[float] = []
+
+    def report(r: FrameResult) -> None:
+        ms.append(r.map_ms)
+        if len(ms) % 50 == 0:
+            console.print(f"  {len(ms)} frames, {np.mean(ms[-50:]):.0f} ms/frame", highlight=False)
+
+    # `nfslam run --poses gt --mesh`'s loop and run directory; the preset's `mesh` section applies
+    outcome = run_pipeline(
+        cfg, seq, run_dir, (start, stop), "nfslam-map", poses=seq.gt_poses, tag=tag, overwrite=True,
+        checkpoint_every=0, mesh=True, on_frame=report,
+    )  # fmt: skip
+    pipe = outcome.pipeline
+    res = pipe.field.resolution
+    coarse = pipe.mesh(res, levels=1)
+    write_mesh(coarse, run_dir / "mesh_coarse.ply")
+    triangles = {"full": outcome.triangles, "coarse level only": len(coarse.triangles)}
     if args.save_field:  # the whole mapped field, pickled: re-meshing a 35-minute map needs no re-mapping
         torch.save(pipe.field, args.save_field)
     console.print(f"mapped {stop - start} frames in {time.perf_counter() - t0:.0f} s ({np.mean(ms):.0f} ms/frame)")
@@ -193,14 +197,14 @@ def quality(args: argparse.Namespace) -> None:
         "triangles",
     ):
         table.add_column(col, justify="right")
-    for name, mesh in meshes.items():
+    for name, count in triangles.items():
         path = run_dir / ("mesh.ply" if name == "full" else "mesh_coarse.ply")
         for gname, gt in gts.items():
             r = evaluate_mesh(path, gt, MeshEvalOptions())
             table.add_row(
                 name, gname, f"{r.accuracy * 100:.2f}", f"{r.completeness * 100:.2f}", f"{r.chamfer_l1 * 100:.2f}",
                 f"{r.chamfer_l2 * 100:.2f}", f"{r.precision:.1f}", f"{r.recall:.1f}", f"{r.fscore:.1f}",
-                f"{len(mesh.triangles):,}",
+                f"{count:,}",
             )  # fmt: skip
     console.print(table)
     console.print(f"run directory: {run_dir}  (check: nfslam eval-mesh {run_dir} --no-save)", highlight=False)

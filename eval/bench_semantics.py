@@ -61,7 +61,8 @@ def main() -> None:
     overrides = {"semantics": {"enabled": True, "encoding": args.encoding, "feature_dim": biggest}}
     cfg = load_run_config(args.config or default_preset(sequence), overrides)
     pipeline = Pipeline(cfg, sequence, poses=np.asarray(sequence.gt_poses))
-    pipeline.run(range(start, stop))
+    for index in range(start, stop):  # no run directory: only the map's memory is measured
+        pipeline.step(index)
     field = pipeline.field
     area = float(pipeline.mesh().get_surface_area())
     hidden, layers = cfg.semantics.hidden_dim, cfg.field.hidden_layers

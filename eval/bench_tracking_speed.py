@@ -49,14 +49,14 @@ def main(argv: list[str] | None = None) -> None:
     scans = [odometry.tracking_points(pipe.preprocess(sequence[i].points), i) for i in frames]
     orders = {
         "random (as subsampled)": scans,
-        "voxel-key (the tracker's)": [tracker._spatial_order(p, pose) for p in scans],
+        "voxel-key (the tracker's)": [tracker.spatial_order(p, pose) for p in scans],
     }
     ms: dict[str, list[float]] = {name: [] for name in orders}
     poses: dict[str, list[torch.Tensor]] = {}
     for _ in range(args.rounds):
         for name, points in orders.items():
             start = time.perf_counter()
-            poses[name] = [tracker._gauss_newton(p, pose)[0] for p in points]
+            poses[name] = [tracker.gauss_newton(p, pose)[0] for p in points]
             ms[name].append((time.perf_counter() - start) * 1000.0 / len(points))
     first, second = (poses[name] for name in orders)
     diff = max(float((a[:3, 3] - b[:3, 3]).norm()) for a, b in zip(first, second, strict=True))

@@ -158,7 +158,7 @@ def test_a_bad_step_is_one_line_and_exit_2(kitti_tiny: Path, tmp_path: Path, com
 
 def test_step_one_is_the_contiguous_range(parent, tmp_path: Path) -> None:
     """`a:b:1` is `a:b`: the sequence itself and its frame range, so names and run.yaml stay as before."""
-    from nfslam.cli.options import select_frames
+    from nfslam.datasets.selection import select_frames
 
     for text in ("2:9:1", "2:9"):
         sequence, span = select_frames(parent, text)

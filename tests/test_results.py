@@ -80,12 +80,14 @@ def test_killed_and_interrupted_runs_stay_readable(tmp_path: Path, seq) -> None:
     assert len(run.poses) == 3 and run.info["status"] == "running"
     writer.close()
 
-    with pytest.raises(RuntimeError), RunWriter(tmp_path / "interrupted", seq, "x", {}) as w:
-        w.add_frame(0, seq.gt_poses[0])
-        w.add_frame(1, seq.gt_poses[1])
-        raise RuntimeError("tracking lost")
-    run = Run.load(tmp_path / "interrupted")
-    assert run.info["status"] == "interrupted" and run.info["frames_done"] == 2 and len(run.poses) == 2
+    # how the `with` block ends is the status: Ctrl-C (and SIGTERM, a KeyboardInterrupt) or a crash
+    for name, error, status in (("interrupted", KeyboardInterrupt, "interrupted"), ("crashed", RuntimeError, "failed")):
+        with pytest.raises(error), RunWriter(tmp_path / name, seq, "x", {}) as w:
+            w.add_frame(0, seq.gt_poses[0])
+            w.add_frame(1, seq.gt_poses[1])
+            raise error("tracking lost")
+        run = Run.load(tmp_path / name)
+        assert run.info["status"] == status and run.info["frames_done"] == 2 and len(run.poses) == 2
 
 
 def test_writer_refuses_bad_use(tmp_path: Path, seq) -> None:

@@ -1,5 +1,6 @@
 """How `nfslam run` starts and ends, as a user meets it: a conflict with an existing run directory fails
-before any work, and a run stopped by SIGTERM, by Ctrl-C (SIGINT) or by a crash says so in run.yaml."""
+before any work, and a run stopped by SIGTERM, by Ctrl-C (SIGINT) or by a crash says so in run.yaml; a
+baseline's run (`nfslam compare`) ends the same three ways."""
 
 from __future__ import annotations
 
@@ -86,8 +87,12 @@ def test_overwrite_and_resume_together_is_an_error(kitti_tiny: Path, tmp_path: P
 
 
 def _start_run(root: Path, config: Path, out: Path) -> subprocess.Popen:
-    """`nfslam run` on 10 frames of KITTI tiny in the background, as a user's shell or scheduler starts it."""
-    args = ["run", "--root", str(root), "--frames", "0:10", "-c", str(config), "-o", str(out)]
+    """`nfslam run` on 10 frames of KITTI tiny in the background."""
+    return _start(["run", "--root", str(root), "--frames", "0:10", "-c", str(config), "-o", str(out)])
+
+
+def _start(args: list[str]) -> subprocess.Popen:
+    """`nfslam ARGS` in the background, as a user's shell or scheduler starts it."""
     return subprocess.Popen(
         [sys.executable, "-m", "nfslam", *args],
         stdout=subprocess.PIPE,
@@ -104,14 +109,15 @@ def _default_sigint() -> None:
     signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
-def _wait_for_first_frame(process: subprocess.Popen, poses: Path, timeout: float = 120.0) -> None:
+def _wait_for_frames(process: subprocess.Popen, poses: Path, frames: int = 1, timeout: float = 120.0) -> None:
+    """Until `poses` holds `frames` lines; fails the test when the run ends or stalls before."""
     deadline = time.monotonic() + timeout
-    while not (poses.is_file() and poses.read_text().count("\n") >= 1):
+    while not (poses.is_file() and poses.read_text().count("\n") >= frames):
         if process.poll() is not None:
-            pytest.fail(f"the run ended before its first frame: {process.communicate()[1]}")
+            pytest.fail(f"the run ended before frame {frames}: {process.communicate()[1]}")
         if time.monotonic() > deadline:
             process.kill()
-            pytest.fail(f"no frame written within {timeout} s")
+            pytest.fail(f"{frames} frames not written within {timeout} s")
         time.sleep(0.05)
 
 
@@ -119,7 +125,7 @@ def _wait_for_first_frame(process: subprocess.Popen, poses: Path, timeout: float
 def test_a_stopped_run_is_interrupted(kitti_tiny: Path, tmp_path: Path, small_config: Path, signum: int) -> None:
     run_dir = tmp_path / "results" / "kitti-00-nfslam"
     process = _start_run(kitti_tiny, small_config, tmp_path / "results")
-    _wait_for_first_frame(process, run_dir / "poses_kitti.txt")
+    _wait_for_frames(process, run_dir / "poses_kitti.txt")
     process.send_signal(signum)
     _, stderr = process.communicate(timeout=60)
     assert process.returncode == 130, stderr  # typer's exit code for an interrupt
@@ -129,18 +135,51 @@ def test_a_stopped_run_is_interrupted(kitti_tiny: Path, tmp_path: Path, small_co
     assert 1 <= info["frames_done"] < 10
 
 
-def test_a_crashed_run_is_failed(kitti_tiny: Path, tmp_path: Path, small_config: Path) -> None:
+def _scan_copies(kitti_tiny: Path, folder: Path, n: int) -> list[Path]:
+    """The first `n` scans of KITTI tiny as a folder of scans (the folder loader reads each scan only when
+    the run reaches it)."""
+    folder.mkdir()
+    for f in sorted((kitti_tiny / "sequences" / "00" / "velodyne").glob("*.bin"))[:n]:
+        shutil.copy(f, folder / f.name)
+    return sorted(folder.glob("*.bin"))
+
+
+# nfslam and a baseline (through `nfslam compare`) end their runs through the same frame loop
+COMMANDS = {"nfslam": ("run",), "icp": ("compare", "-b", "icp")}
+
+
+@pytest.mark.parametrize("method", list(COMMANDS))
+def test_a_crashed_run_is_failed(kitti_tiny: Path, tmp_path: Path, small_config: Path, method: str) -> None:
     """A scan that turns out unreadable mid-run (scans are read as the run reaches them) ends it `failed`."""
     scans = tmp_path / "scans"
-    scans.mkdir()
-    for f in sorted((kitti_tiny / "sequences" / "00" / "velodyne").glob("*.bin"))[:4]:
-        shutil.copy(f, scans / f.name)
-    broken = sorted(scans.glob("*.bin"))[2]
+    broken = _scan_copies(kitti_tiny, scans, 4)[2]
     broken.write_bytes(broken.read_bytes()[:-6])
     out = tmp_path / "results"
-    result = run_cli("run", "--dataset", "folder", "--root", scans, "-c", small_config, "-o", out)
+    result = run_cli(*COMMANDS[method], "--dataset", "folder", "--root", scans, "-c", small_config, "-o", out)
     assert result.returncode == 2, result.stderr
     assert "not a multiple of 16" in result.stderr and str(broken) in result.stderr
     assert "Traceback" not in result.stderr
-    info = yaml.safe_load((out / "folder-scans-nfslam" / "run.yaml").read_text())
+    info = yaml.safe_load((out / f"folder-scans-{method}" / "run.yaml").read_text())
     assert info["status"] == "failed" and info["frames_done"] == 2
+
+
+@pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGINT], ids=["SIGTERM", "SIGINT"])
+def test_a_stopped_baseline_run_is_interrupted(kitti_tiny: Path, tmp_path: Path, signum: int) -> None:
+    """A baseline is too fast to stop at a chosen frame by timing, so its fourth scan is a named pipe that
+    no one writes: the run blocks there, after three recorded frames, until the signal stops it."""
+    scans = tmp_path / "scans"
+    _scan_copies(kitti_tiny, scans, 3)
+    os.mkfifo(scans / "999999.bin")
+    out = tmp_path / "results"
+    args = ["compare", "-b", "icp", "--dataset", "folder", "--root", str(scans), "-o", str(out)]
+    process = _start(args)
+    try:
+        _wait_for_frames(process, out / "folder-scans-icp" / "poses_kitti.txt", 3)
+        process.send_signal(signum)
+        _, stderr = process.communicate(timeout=60)
+    finally:
+        process.kill()
+    assert process.returncode == 130, stderr
+    assert "Traceback" not in stderr
+    info = yaml.safe_load((out / "folder-scans-icp" / "run.yaml").read_text())
+    assert info["status"] == "interrupted" and info["finished"] is not None and info["frames_done"] == 3

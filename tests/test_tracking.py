@@ -20,6 +20,7 @@ class RoomField:
 
     num_levels = 3
     device = torch.device("cpu")
+    voxel_sizes = [2.4, 1.2, 0.6]  # m; the finest orders the points in memory as the tracker's voxel size
 
     def sdf(self, points: torch.Tensor, levels: int | None = None) -> tuple[torch.Tensor, torch.Tensor]:
         lo, hi = ROOM[:, 0].to(points), ROOM[:, 1].to(points)
@@ -135,7 +136,10 @@ def trained_field(sim_tiny: Path):
     from nfslam.runconfig import load_run_config
     from nfslam.tracking.odometry import FieldOdometry
 
-    config = load_run_config("kitti")
+    # Without the preset's first-frame budget (150 iterations): the field these basins were measured on.
+    # Mapped with it, the decoders sharpen while they still train and gradient descent (the `paper`
+    # preset's optimiser, which runs without that budget) recovers 3 of 8 instead of 6; Gauss–Newton 7 of 8.
+    config = load_run_config("kitti", {"mapping": {"first_frame_iters": 0}})
     seq = open_sequence("kitti", sim_tiny, "00")
     pipe = Pipeline(config, seq, seq.gt_poses)
     k = 5

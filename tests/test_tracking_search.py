@@ -26,6 +26,7 @@ SENSOR_HEIGHT = 1.7
 class TruncatedHall:
     num_levels = 3
     device = torch.device("cpu")
+    voxel_sizes = [2.4, 1.2, 0.6]  # m; the finest orders the points in memory as the tracker's voxel size
 
     def sdf(self, points: torch.Tensor, levels: int | None = None) -> tuple[torch.Tensor, torch.Tensor]:
         lo, hi = HALL[:, 0].to(points), HALL[:, 1].to(points)

@@ -8,27 +8,22 @@ result as an uninterrupted run.
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 from typing import Any
 
 import torch
 
 from nfslam.errors import InputError
+from nfslam.results import atomic_path
 
 CHECKPOINT = "checkpoint.pt"
 FORMAT = 1
 
 
 def save_checkpoint(path: Path, state: dict[str, Any]) -> None:
-    path = Path(path)
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    try:
+    """Write `state` (with the format number) atomically: a run killed meanwhile keeps the last one."""
+    with atomic_path(path) as tmp:
         torch.save({"format": FORMAT, **state}, tmp)
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
 
 
 def load_checkpoint(path: Path) -> dict[str, Any]:

@@ -1,4 +1,5 @@
-"""What `nfslam compare` needs beyond the CLI: a runner per method and the Table-I-style table.
+"""What `nfslam compare` computes: each method's run on each sequence (run, or reused when a finished run
+of the same frames and configuration exists), and the Table-I-style table of their figures.
 
 Rows are methods, column groups are sequences (ATE m, ATE %), plus fps; the best value of each column is
 bold, as in the paper's Table I. It prints through `evaluation.tables`, as `eval-ate` does.
@@ -7,17 +8,97 @@ bold, as in the paper's Table I. It prints through `evaluation.tables`, as `eval
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 from nfslam.datasets import Sequence
+from nfslam.errors import InputError
 from nfslam.evaluation.tables import EMPHASIS, Column
-from nfslam.results import Run
+from nfslam.results import Run, run_dir_name
 
 if TYPE_CHECKING:
     from nfslam.runconfig import RunConfig
 
+METHODS = ("kiss-icp", "icp", "nfslam")
 Runner = Callable[[Sequence, Path, tuple[int, int], Callable[[int], None]], Path]
+Selection = tuple[Sequence, tuple[int, int]]  # a sequence (or strided view) and its frame range
+
+
+@dataclass
+class CompareRuns:
+    """The run of each (method, sequence name) a comparison shows, and what was done to get it."""
+
+    runs: dict[tuple[str, str], Run] = field(default_factory=dict)
+    ran: list[str] = field(default_factory=list)  # "method on sequence" labels
+    reused: list[str] = field(default_factory=list)
+    failed: dict[str, str] = field(default_factory=dict)  # label: why it could not run
+
+
+def run_or_reuse(
+    selections: list[Selection],
+    methods: list[str],
+    output: Path,
+    rerun: bool = False,
+    baseline_config: Path | None = None,
+    config: str | None = None,
+    start: Callable[[str, int], Callable[[int], None]] | None = None,
+) -> CompareRuns:
+    """Each method's run on each selection in `output`: reused when finished on the same frames (nfslam:
+    with the preset `config` or the dataset's default), else run; `start(label, frames)` gives the
+    per-frame callback of each run started (a progress bar's task)."""
+    from nfslam.results import to_plain
+    from nfslam.runconfig import config_dict, load_run_config
+    from nfslam.runner import default_preset
+
+    out = CompareRuns()
+    for sequence, span in selections:
+        slam_config = load_run_config(config or default_preset(sequence)) if "nfslam" in methods else None
+        for method in methods:
+            run_dir = output / run_dir_name(sequence, method)
+            label = f"{method} on {sequence.name}"
+            wanted = to_plain(config_dict(slam_config)) if method == "nfslam" and slam_config else None
+            if not rerun and is_complete(run_dir, sequence, span, wanted):
+                out.reused.append(label)
+                out.runs[(method, sequence.name)] = Run.load(run_dir)
+                continue
+            runner = method_runner(method, baseline_config, slam_config)
+            if isinstance(runner, str):
+                out.failed[label] = runner
+                continue
+            on_frame = start(label, span[1] - span[0]) if start is not None else lambda _i: None
+            runner(sequence, run_dir, span, on_frame)
+            out.ran.append(label)
+            out.runs[(method, sequence.name)] = Run.load(run_dir)
+    return out
+
+
+def is_complete(run_dir: Path, sequence: Sequence, span: tuple[int, int], config: dict | None = None) -> bool:
+    """A finished run over the same frames (and, given `config`, made with that configuration) exists;
+    anything else is run again. Frames compare as the ground-truth rows they stand for, so a strided run
+    (`--frames a:b:step`) is never taken for another stride or range of the same length."""
+    try:
+        run = Run.load(run_dir)
+        rows = run.rows
+    except InputError:
+        return False
+    return (
+        run.info.get("status") == "complete"
+        and tuple(run.frames) == tuple(span)
+        and rows == sequence.rows[span[0] : span[1]]
+        and len(run.poses) == span[1] - span[0]
+        and (config is None or run.info.get("config") == config)
+    )
+
+
+def comparison_table(
+    compared: CompareRuns, methods: list[str], sequences: list[Sequence]
+) -> tuple[list[dict], list[Column]]:
+    """Every run evaluated against its sequence's ground truth (`evaluate_for_compare`), as the rows and
+    columns of the table (`compare_rows`)."""
+    by_name = {s.name: s for s in sequences}
+    results = {key: evaluate_for_compare(run, by_name[key[1]]) for key, run in compared.runs.items()}
+    return compare_rows(results, methods, [s.name for s in sequences])
 
 
 def method_runner(

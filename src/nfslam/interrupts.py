@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import contextlib
 import signal
+import threading
 from collections.abc import Iterator
 from types import FrameType
 
@@ -24,7 +25,13 @@ def _raise_terminated(signum: int, frame: FrameType | None) -> None:
 
 @contextlib.contextmanager
 def sigterm_as_interrupt() -> Iterator[None]:
-    """Within the block, SIGTERM raises `Terminated` in the main thread; the previous handler after it."""
+    """Within the block, SIGTERM raises `Terminated` in the main thread; the previous handler after it.
+
+    Only the main thread may set signal handlers (and only it receives them), so elsewhere, e.g. a frame
+    loop run in a worker thread, the block changes nothing."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
     previous = signal.signal(signal.SIGTERM, _raise_terminated)
     try:
         yield

@@ -1,18 +1,17 @@
-"""The frame loop, and the only place that knows the order of the steps:
+"""The steps of a frame, and the only place that knows their order:
 
     load → preprocess → track → map → record
 
 Tracking is a step of its own (`Pipeline.track`): with known poses (ground truth or a pose file) it
 returns the given pose; the pose optimiser goes in the same place later. Mapping trains the field with
-that pose. Recording (the run directory) is the caller's, through the `on_frame` callback, so this module
-knows nothing about result formats.
+that pose. Recording (the run directory) is the frame loop's (`nfslam.frameloop.run_frames`, driving
+`Pipeline.step`), so this module knows nothing about result formats.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import time
-from collections.abc import Callable, Iterable
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -22,23 +21,19 @@ from nfslam.datasets import Sequence
 from nfslam.datasets.base import Frame
 from nfslam.errors import InputError
 from nfslam.field import NeuralField
+from nfslam.frameloop import FrameRecord
+from nfslam.geometry.crop import range_mask
 from nfslam.geometry.deskew import deskew, sweep_motion
 from nfslam.mapping import Mapper, MapStats
 from nfslam.runconfig import RunConfig
 
 
-@dataclass
-class FrameResult:
-    """One processed frame, as the recorder sees it."""
+@dataclasses.dataclass
+class FrameResult(FrameRecord):
+    """One processed frame: what the run directory records (`points` after preprocessing, `map_mib` the
+    field's and the mapper's memory) and the mapper's report, which benchmarks read."""
 
-    index: int
-    pose: np.ndarray  # 4×4 T_world_lidar
-    track_ms: float
-    map_ms: float
-    points: int  # points after preprocessing
-    flags: str  # e.g. "given_pose"
-    stats: MapStats
-    map_mib: float = 0.0  # the map's memory (field and mapper state) after this frame
+    stats: MapStats = dataclasses.field(kw_only=True)
 
 
 def resolve_device(name: str) -> torch.device:
@@ -119,8 +114,7 @@ class Pipeline:
     def crop_mask(self, points: np.ndarray) -> np.ndarray:
         """(N,) bool: the points the range crop keeps (so per-point labels can follow the points)."""
         pre = self.config.preprocess
-        r = np.linalg.norm(points, axis=1)
-        return (r >= pre.min_range) & (r <= pre.max_range)
+        return range_mask(points, pre.min_range, pre.max_range)
 
     def preprocess(self, points: np.ndarray, path: Path | None = None) -> np.ndarray:
         """Range crop (config `preprocess`): what every method does to a scan before using it."""
@@ -214,16 +208,6 @@ class Pipeline:
     def map_memory_mib(self) -> float:
         """MiB held by the map: the field's tables and indices and the mapper's state (replay included)."""
         return (self.field.memory_bytes() + self.mapper.memory_bytes()) / 2**20
-
-    def run(self, frames: Iterable[int], on_frame: Callable[[FrameResult], None] | None = None) -> int:
-        """Process `frames` in order, handing each result to `on_frame`; returns the count done."""
-        done = 0
-        for index in frames:
-            result = self.step(index)
-            if on_frame is not None:
-                on_frame(result)
-            done += 1
-        return done
 
     def mesh(
         self,

@@ -15,8 +15,8 @@ A run lives in `results/<dataset>-<seq>-<method>[-tag]/`:
 - `mesh.ply` (optional) and `metrics.json` (written by the evaluators, merged by key).
 
 Poses, timings and the run.yaml status are written as frames finish (each line flushed), so a killed run
-still leaves a directory the evaluators can read; files rewritten whole go through a temporary name and
-`os.replace`, so a reader never sees half a file.
+still leaves a directory the evaluators can read; files rewritten whole go through `atomic_path` (a
+temporary name, then `os.replace`), so a reader never sees half a file.
 """
 
 from __future__ import annotations
@@ -121,19 +121,29 @@ def _now() -> str:
     return _dt.datetime.now(_dt.timezone.utc).astimezone().isoformat(timespec="seconds")
 
 
-def atomic_write_text(path: Path, text: str) -> None:
-    """Write a whole file under a temporary name in the same folder, then rename it into place."""
+@contextlib.contextmanager
+def atomic_path(path: Path) -> Iterator[Path]:
+    """A temporary name to write the whole of `path` under; renamed onto `path` when the block ends
+    without an error, deleted in any case, so that a reader (or a killed writer) never leaves half a file.
+
+    The name lies in the same folder (a rename within one file system is atomic) and ends in `path`'s
+    suffix, because writers such as Open3D and matplotlib choose the format by it."""
     path = Path(path)
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}{path.suffix}")
     try:
-        with open(tmp, "w") as f:
-            f.write(text)
-            f.flush()
-            os.fsync(f.fileno())
+        yield tmp
         os.replace(tmp, path)
     finally:
         if tmp.exists():
             tmp.unlink()
+
+
+def atomic_write_text(path: Path, text: str) -> None:
+    """Write a whole text file atomically (`atomic_path`), synced to the disk before the rename."""
+    with atomic_path(path) as tmp, open(tmp, "w") as f:
+        f.write(text)
+        f.flush()
+        os.fsync(f.fileno())
 
 
 def _dump_yaml(data: dict) -> str:
@@ -171,8 +181,8 @@ class RunWriter:
     """Writes one run directory frame by frame; use it as a context manager.
 
     `add_frame` appends to `poses_kitti.txt`, `poses_tum.txt` and `timings.csv` and flushes each line, so
-    a run that is killed keeps every finished frame; `run.yaml` says `running` until `close()`, and an
-    exception inside the `with` block closes it as `interrupted`.
+    a run that is killed keeps every finished frame; `run.yaml` says `running` until `close()`, and the
+    `with` block closes it with the status its ending gives (`ending_status`).
     """
 
     def __init__(
@@ -308,18 +318,13 @@ class RunWriter:
         self.count += 1
 
     def write_mesh(self, mesh: open3d.geometry.TriangleMesh) -> Path:
-        """Write `mesh.ply` atomically (Open3D picks the format by suffix, so the temp name ends in .ply)."""
+        """Write `mesh.ply` atomically (`atomic_path`)."""
         import open3d as o3d
 
         path = self.run_dir / MESH
-        tmp = self.run_dir / f".{MESH}.tmp-{os.getpid()}.ply"
-        try:
+        with atomic_path(path) as tmp:
             if not o3d.io.write_triangle_mesh(str(tmp), mesh):
                 raise OSError(f"Open3D could not write {tmp}")
-            os.replace(tmp, path)
-        finally:
-            if tmp.exists():
-                tmp.unlink()
         return path
 
     def close(self, status: str = "complete") -> None:
@@ -343,7 +348,16 @@ class RunWriter:
         return self
 
     def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: Any) -> None:
-        self.close("complete" if exc_type is None else "interrupted")
+        self.close(ending_status(exc))
+
+
+def ending_status(exc: BaseException | None) -> str:
+    """How a run ended, in the one vocabulary of run.yaml: `complete` without an exception, `interrupted`
+    for Ctrl-C and SIGTERM (`nfslam.interrupts.Terminated` is a KeyboardInterrupt), `failed` for any other.
+    An interrupted run keeps its checkpoint for `--resume`; a failed one needs its cause fixed first."""
+    if exc is None:
+        return "complete"
+    return "interrupted" if isinstance(exc, KeyboardInterrupt) else "failed"
 
 
 def check_run_dir(run_dir: Path, overwrite: bool = False, resume: bool = False) -> None:

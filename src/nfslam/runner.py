@@ -1,5 +1,5 @@
-"""One run of the pipeline into a run directory: the frame loop with recording, checkpoints, resume,
-Ctrl-C, and the final mesh. Shared by `nfslam run` and `nfslam compare`.
+"""One run of the pipeline into a run directory: the frame loop (`nfslam.frameloop`) with checkpoints,
+resume and the final mesh. Shared by `nfslam run` and `nfslam compare`.
 """
 
 from __future__ import annotations
@@ -13,6 +13,7 @@ import numpy as np
 
 from nfslam.checkpoint import CHECKPOINT, load_checkpoint, save_checkpoint
 from nfslam.datasets import Sequence
+from nfslam.frameloop import run_frames
 from nfslam.pipeline import FrameResult, Pipeline
 from nfslam.results import RunWriter
 from nfslam.runconfig import RunConfig, config_dict
@@ -49,65 +50,65 @@ def run_pipeline(
     color_by_level: bool = False,
     on_frame: Callable[[FrameResult], None] | None = None,
 ) -> RunOutcome:
-    """Process `frames` of `sequence`, appending each frame to the run directory as it finishes.
+    """Process `frames` of `sequence` through the frame loop (`frameloop.run_frames`), appending each
+    frame to the run directory as it finishes.
 
     Every `checkpoint_every` frames the pipeline's state is saved atomically; `resume=True` continues
     from the last checkpoint (the run directory's later lines are dropped and redone), so the result
-    equals an uninterrupted run. Ctrl-C closes the directory as `interrupted` and re-raises.
+    equals an uninterrupted run. Ctrl-C or SIGTERM close the directory as `interrupted` (the checkpoint
+    stays for `--resume`), an exception as `failed`; both re-raise.
     """
     start, stop = frames
     run_dir = Path(run_dir)
     pipeline = Pipeline(config, sequence, poses)
-    first = start
-    if resume:
-        first = pipeline.restore(load_checkpoint(run_dir / CHECKPOINT))
-        writer = RunWriter(
-            run_dir, sequence, method, config_dict(config), (start, stop), tag, resume_frames=first - start
-        )
-    else:
-        writer = RunWriter(run_dir, sequence, method, config_dict(config), (start, stop), tag, overwrite=overwrite)
+    first = pipeline.restore(load_checkpoint(run_dir / CHECKPOINT)) if resume else start
+    keep = first - start if resume else None
+    writer = RunWriter(run_dir, sequence, method, config_dict(config), frames, tag, overwrite, resume_frames=keep)
+    if not resume:
         # Files beside the run's own (results.RUN_FILES) that an overwritten semantic run may have left.
         for stale in ("mesh_labels.npy", "gt_scans.ply"):
             (run_dir / stale).unlink(missing_ok=True)
     outcome = RunOutcome(run_dir=run_dir, pipeline=pipeline, resumed_at=first if resume else None)
-    t0 = time.perf_counter()
-    try:
-        for index in range(first, stop):
-            result = pipeline.step(index)
-            writer.add_frame(
-                result.index, result.pose, result.track_ms, result.map_ms, result.points, result.flags, result.map_mib
-            )
-            outcome.frames_done += 1
-            outcome.step_ms.append(result.track_ms + result.map_ms)
-            outcome.flagged += result.flags not in ("", "given_pose")
-            if on_frame is not None:
-                on_frame(result)
-            if checkpoint_every > 0 and (index + 1 - start) % checkpoint_every == 0 and index + 1 < stop:
-                save_checkpoint(run_dir / CHECKPOINT, pipeline.checkpoint_state(index + 1))
-        if mesh:
-            from nfslam.mesh import MESH_LABELS, label_mesh
 
-            m = pipeline.mesh(mesh_resolution, mesh_levels, color_by_level)
-            outcome.triangles = len(m.triangles)
-            labels = label_mesh(pipeline.field, m) if pipeline.field.has_semantics else None
-            outcome.mesh_path = writer.write_mesh(m)
-            # Per-vertex classes beside the mesh; a stale file from an earlier semantic run must not stay.
-            labels_path = run_dir / MESH_LABELS
-            if labels is None:
-                labels_path.unlink(missing_ok=True)
-            else:
-                np.save(labels_path, labels)
-                outcome.labels_path = labels_path
-    except KeyboardInterrupt:
-        writer.close("interrupted")  # the last checkpoint stays for --resume
-        raise
-    except BaseException:
-        writer.close("failed")
-        raise
-    writer.close("complete")
+    def after_frame(result: FrameResult) -> None:
+        outcome.frames_done += 1
+        outcome.step_ms.append(result.track_ms + result.map_ms)
+        outcome.flagged += result.flags not in ("", "given_pose")
+        if on_frame is not None:
+            on_frame(result)
+        done = result.index + 1
+        if checkpoint_every > 0 and (done - start) % checkpoint_every == 0 and done < stop:
+            save_checkpoint(run_dir / CHECKPOINT, pipeline.checkpoint_state(done))
+
+    def finish() -> None:
+        if mesh:
+            _write_mesh(outcome, writer, mesh_resolution, mesh_levels, color_by_level)
+
+    t0 = time.perf_counter()
+    run_frames(writer, range(first, stop), pipeline.step, after_frame, finish)
     (run_dir / CHECKPOINT).unlink(missing_ok=True)  # a finished run needs no resume point
     outcome.wall_s = time.perf_counter() - t0
     return outcome
+
+
+def _write_mesh(
+    outcome: RunOutcome, writer: RunWriter, resolution: float | None, levels: int | None, color_by_level: bool
+) -> None:
+    """The run's mesh.ply and, with semantics on, its per-vertex classes (mesh_labels.npy) beside it."""
+    from nfslam.mesh import MESH_LABELS, label_mesh
+
+    pipeline = outcome.pipeline
+    m = pipeline.mesh(resolution, levels, color_by_level)
+    outcome.triangles = len(m.triangles)
+    labels = label_mesh(pipeline.field, m) if pipeline.field.has_semantics else None
+    outcome.mesh_path = writer.write_mesh(m)
+    # A stale file from an earlier semantic run must not stay beside a mesh without classes.
+    labels_path = outcome.run_dir / MESH_LABELS
+    if labels is None:
+        labels_path.unlink(missing_ok=True)
+    else:
+        np.save(labels_path, labels)
+        outcome.labels_path = labels_path
 
 
 def run_slam(

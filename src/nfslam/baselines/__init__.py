@@ -18,14 +18,24 @@ from nfslam.baselines.odometry import Odometry
 from nfslam.baselines.settings import BaselineSettings, load_baseline_settings
 from nfslam.datasets import Sequence
 from nfslam.errors import InputError
+from nfslam.frameloop import FrameRecord, run_frames
 from nfslam.results import RunWriter
 
 BASELINES = ("kiss-icp", "icp")
 
-__all__ = ["BASELINES", "BaselineSettings", "Odometry", "load_baseline_settings", "make_odometry", "run_baseline"]
+__all__ = [
+    "BASELINES",
+    "BaselineSettings",
+    "Odometry",
+    "load_baseline_settings",
+    "make_odometry",
+    "odometry_step",
+    "run_baseline",
+]
 
 
 def make_odometry(name: str, settings: BaselineSettings) -> Odometry:
+    """The baseline called `name` with its part of `settings`; an InputError for an unknown name."""
     if name == "kiss-icp":
         return KissIcpOdometry(settings.kiss_icp)
     if name == "icp":
@@ -42,22 +52,31 @@ def run_baseline(
     overwrite: bool = False,
     on_frame: Callable[[int], None] | None = None,
 ) -> Path:
-    """Run one baseline over `frames` of `sequence` into `run_dir`; returns the run directory.
+    """Run one baseline over `frames` of `sequence` into `run_dir` through the frame loop that nfslam's
+    runs take (`frameloop.run_frames`: the same statuses); returns the run directory.
 
     The trajectory starts at the ground-truth pose of the first frame when there is one, so runs on a
     frame range live in the same world as the dataset's ground truth (alignment-free evaluations work).
     """
     start, stop = frames or (0, len(sequence))
     odometry = make_odometry(name, settings)
-    config = {"baseline": name, "settings": getattr(settings, name.replace("-", "_"))}
+    config = {"baseline": name, "settings": settings.of(name)}
     origin = sequence.gt_poses[start] if sequence.gt_poses is not None else np.eye(4)
-    with RunWriter(run_dir, sequence, name, config, frames=(start, stop), overwrite=overwrite) as writer:
-        for i in range(start, stop):
-            frame = sequence[i]
-            t0 = time.perf_counter()
-            pose = odometry.register(frame.points, frame.timestamps)
-            track_ms = (time.perf_counter() - t0) * 1000.0
-            writer.add_frame(i, origin @ pose, track_ms=track_ms, points=len(frame.points))
-            if on_frame is not None:
-                on_frame(i)
+    step = odometry_step(odometry, sequence, origin)
+    writer = RunWriter(run_dir, sequence, name, config, frames=(start, stop), overwrite=overwrite)
+    run_frames(writer, range(start, stop), step, None if on_frame is None else lambda r: on_frame(r.index))
     return Path(run_dir)
+
+
+def odometry_step(odometry: Odometry, sequence: Sequence, origin: np.ndarray) -> Callable[[int], FrameRecord]:
+    """The frame loop's step for an odometry: register scan `i` and place its pose at `origin` (the first
+    frame's pose in the run's world); the time recorded is the registration's, as nfslam's tracking."""
+
+    def step(i: int) -> FrameRecord:
+        frame = sequence[i]
+        t0 = time.perf_counter()
+        pose = odometry.register(frame.points, frame.timestamps)
+        track_ms = (time.perf_counter() - t0) * 1000.0
+        return FrameRecord(i, origin @ pose, track_ms=track_ms, points=len(frame.points))
+
+    return step

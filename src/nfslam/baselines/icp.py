@@ -10,8 +10,8 @@ from __future__ import annotations
 import numpy as np
 import open3d as o3d
 
-from nfslam.baselines.odometry import range_crop
 from nfslam.baselines.settings import IcpSettings
+from nfslam.geometry.crop import range_mask
 
 
 class PointToPlaneIcp:
@@ -25,9 +25,9 @@ class PointToPlaneIcp:
 
     def _prepare(self, points: np.ndarray) -> o3d.geometry.PointCloud:
         s = self.settings
-        cloud = o3d.geometry.PointCloud(
-            o3d.utility.Vector3dVector(range_crop(np.asarray(points, dtype=np.float64), s.min_range, s.max_range))
-        )
+        points = np.asarray(points, dtype=np.float64)
+        kept = points[range_mask(points, s.min_range, s.max_range)]
+        cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(kept))
         cloud = cloud.voxel_down_sample(s.voxel_size)
         cloud.estimate_normals(o3d.geometry.KDTreeSearchParamHybrid(radius=s.normal_radius, max_nn=s.normal_max_nn))
         return cloud

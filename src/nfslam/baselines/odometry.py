@@ -13,9 +13,3 @@ class Odometry(Protocol):
     name: str
 
     def register(self, points: np.ndarray, timestamps: np.ndarray | None = None) -> np.ndarray: ...
-
-
-def range_crop(points: np.ndarray, min_range: float, max_range: float) -> np.ndarray:
-    """Keep points whose distance to the sensor lies in [min_range, max_range]."""
-    r = np.linalg.norm(points, axis=1)
-    return points[(r >= min_range) & (r <= max_range)]

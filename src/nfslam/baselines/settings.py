@@ -50,6 +50,14 @@ class BaselineSettings:
     icp: IcpSettings = field(default_factory=IcpSettings)
     kiss_icp: KissIcpSettings = field(default_factory=KissIcpSettings)
 
+    def of(self, method: str) -> IcpSettings | KissIcpSettings:
+        """The settings of baseline `method` ("icp", "kiss-icp"): what its run.yaml records."""
+        if method == "icp":
+            return self.icp
+        if method == "kiss-icp":
+            return self.kiss_icp
+        raise KeyError(f"no settings for baseline '{method}'")
+
 
 DEFAULT_NAME = "baselines.yaml"  # beside the nfslam presets, shipped with the package
 

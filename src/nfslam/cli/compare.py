@@ -1,17 +1,24 @@
-"""`nfslam compare`: run each method that has no run yet, evaluate all, print one Table-I-style table."""
+"""`nfslam compare`: run each method that has no run yet, evaluate all, print one Table-I-style table.
+
+What it computes (which runs to make or reuse, their evaluation, the table) is in `nfslam.comparison`.
+"""
 
 from __future__ import annotations
 
+import contextlib
+from collections.abc import Callable, Iterator
 from pathlib import Path
-from typing import Annotated
 
-import typer
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
 from nfslam.cli import app
 from nfslam.cli.console import console, err_console
 from nfslam.cli.options import (
+    BaselineConfigOpt,
+    BaselinesOpt,
     CalibOpt,
+    CompareOutputOpt,
+    CompareSeqOpt,
     ConfigOpt,
     CsvOpt,
     DatasetOpt,
@@ -19,42 +26,26 @@ from nfslam.cli.options import (
     GtPosesOpt,
     MarkdownOpt,
     PoseSourceOpt,
+    RerunOpt,
     RootOpt,
     VerticalCorrectionOpt,
-    open_from_cli,
-    select_frames,
     table_style,
 )
-from nfslam.comparison import compare_rows, evaluate_for_compare, method_runner
-from nfslam.datasets import Sequence
+from nfslam.comparison import METHODS, comparison_table, run_or_reuse
+from nfslam.datasets.selection import LoaderOptions, open_with, select_frames
 from nfslam.errors import InputError
-from nfslam.results import Run, run_dir_name
-
-METHODS = ("kiss-icp", "icp", "nfslam")
 
 
 @app.command("compare")
 def compare(
     dataset: DatasetOpt = "kitti",
     root: RootOpt = None,
-    seq: Annotated[
-        str | None,
-        typer.Option(
-            "--seq",
-            "-s",
-            help="Sequences, comma-separated: 00,05. Default: the loader's own (KITTI 00, MaiCity 01; the folder "
-            "loader's --root is its one sequence).",
-        ),
-    ] = None,
-    baselines: Annotated[
-        str, typer.Option("--baselines", "-b", help=f"Methods, comma-separated: {', '.join(METHODS)}.")
-    ] = "kiss-icp,icp",
-    output: Annotated[Path, typer.Option("--output", "-o", help="Folder of run directories.")] = Path("results"),
+    seq: CompareSeqOpt = None,
+    baselines: BaselinesOpt = "kiss-icp,icp",
+    output: CompareOutputOpt = Path("results"),
     frames: FramesOpt = None,
-    rerun: Annotated[bool, typer.Option("--rerun", help="Run methods again even when their run exists.")] = False,
-    baseline_config: Annotated[
-        Path | None, typer.Option("--baseline-config", help="Baseline parameters (default configs/baselines.yaml).")
-    ] = None,
+    rerun: RerunOpt = False,
+    baseline_config: BaselineConfigOpt = None,
     config: ConfigOpt = None,
     markdown: MarkdownOpt = False,
     csv: CsvOpt = False,
@@ -68,19 +59,27 @@ def compare(
     An existing nfslam run is reused only if it was made with the preset asked for now (`--config`, or the
     dataset's default), so that the table never shows one preset's figures under another's name."""
     from nfslam.evaluation.tables import render
-    from nfslam.results import to_plain
-    from nfslam.runconfig import config_dict, load_run_config
-    from nfslam.runner import default_preset
 
     style = table_style(markdown, csv)
     methods = _methods(baselines)
-    opened = [
-        open_from_cli(dataset, root, s, pose_source, vertical_correction, gt_poses, calib) for s in _sequence_ids(seq)
-    ]
+    loader = LoaderOptions(pose_source, vertical_correction, gt_poses, calib)
+    opened = [open_with(dataset, root, s, loader) for s in _sequence_ids(seq)]
     selections = [select_frames(sequence, frames) for sequence in opened]  # a:b:step: strided views
-    sequences = [sequence for sequence, _ in selections]
-    ran, reused, failed = [], [], {}
-    runs: dict[tuple[str, str], Run] = {}
+    with _progress() as start:
+        compared = run_or_reuse(selections, methods, output, rerun, baseline_config, config, start)
+    rows, columns = comparison_table(compared, methods, [sequence for sequence, _ in selections])
+    render(rows, columns, style, console, title="ATE after SE(3) alignment")
+    if compared.ran:
+        err_console.print(f"ran: {', '.join(compared.ran)}")
+    if compared.reused:
+        err_console.print(f"reused existing runs (--rerun to redo): {', '.join(compared.reused)}")
+    for label, why in compared.failed.items():
+        err_console.print(f"[yellow]could not run[/] {label}: {why}")
+
+
+@contextlib.contextmanager
+def _progress() -> Iterator[Callable[[str, int], Callable[[int], None]]]:
+    """A progress bar on stderr with one task per run; yields what starts a task and returns its advance."""
     with Progress(
         TextColumn("{task.description}"),
         BarColumn(),
@@ -89,35 +88,12 @@ def compare(
         console=err_console,
         transient=False,
     ) as progress:
-        for sequence, span in selections:
-            slam_config = load_run_config(config or default_preset(sequence)) if "nfslam" in methods else None
-            for method in methods:
-                run_dir = output / run_dir_name(sequence, method)
-                label = f"{method} on {sequence.name}"
-                wanted = to_plain(config_dict(slam_config)) if method == "nfslam" and slam_config else None
-                if not rerun and _complete(run_dir, sequence, span, wanted):
-                    reused.append(label)
-                    runs[(method, sequence.name)] = Run.load(run_dir)
-                    continue
-                runner = method_runner(method, baseline_config, slam_config)
-                if isinstance(runner, str):
-                    failed[label] = runner
-                    continue
-                task = progress.add_task(label, total=span[1] - span[0])
-                runner(sequence, run_dir, span, lambda _i, t=task: progress.advance(t))
-                ran.append(label)
-                runs[(method, sequence.name)] = Run.load(run_dir)
 
-    by_name = {s.name: s for s in sequences}
-    results = {key: evaluate_for_compare(run, by_name[key[1]]) for key, run in runs.items()}
-    rows, columns = compare_rows(results, methods, [s.name for s in sequences])
-    render(rows, columns, style, console, title="ATE after SE(3) alignment")
-    if ran:
-        err_console.print(f"ran: {', '.join(ran)}")
-    if reused:
-        err_console.print(f"reused existing runs (--rerun to redo): {', '.join(reused)}")
-    for label, why in failed.items():
-        err_console.print(f"[yellow]could not run[/] {label}: {why}")
+        def start(label: str, total: int) -> Callable[[int], None]:
+            task = progress.add_task(label, total=total)
+            return lambda _index: progress.advance(task)
+
+        yield start
 
 
 def _methods(text: str) -> list[str]:
@@ -140,21 +116,3 @@ def _sequence_ids(text: str | None) -> list[str | None]:
     if not ids:
         raise InputError(None, f"--seq '{text}' names no sequence (give ids such as 00,05, or leave it out)")
     return ids
-
-
-def _complete(run_dir: Path, sequence: Sequence, span: tuple[int, int], config: dict | None = None) -> bool:
-    """A finished run over the same frames (and, given `config`, made with that configuration) exists;
-    anything else is run again. Frames compare as the ground-truth rows they stand for, so a strided run
-    (`--frames a:b:step`) is never taken for another stride or range of the same length."""
-    try:
-        run = Run.load(run_dir)
-        rows = run.rows
-    except InputError:
-        return False
-    return (
-        run.info.get("status") == "complete"
-        and tuple(run.frames) == tuple(span)
-        and rows == sequence.rows[span[0] : span[1]]
-        and len(run.poses) == span[1] - span[0]
-        and (config is None or run.info.get("config") == config)
-    )

@@ -18,8 +18,8 @@ from nfslam.cli.options import (
     RootOpt,
     SeqOpt,
     VerticalCorrectionOpt,
-    open_from_cli,
 )
+from nfslam.datasets.selection import LoaderOptions, open_with
 
 
 @app.command("info")
@@ -34,7 +34,7 @@ def info(
     sample: Annotated[int, typer.Option(help="Scans read to count points (evenly spaced; 0 = all).")] = 10,
 ) -> None:
     """Frame count, points per scan, ground truth and labels of a sequence."""
-    sequence = open_from_cli(dataset, root, seq, pose_source, vertical_correction, gt_poses, calib)
+    sequence = open_with(dataset, root, seq, LoaderOptions(pose_source, vertical_correction, gt_poses, calib))
     n = len(sequence)
     picks = np.arange(n) if sample <= 0 or sample >= n else np.unique(np.linspace(0, n - 1, sample).astype(int))
     counts, labelled = [], []

@@ -1,5 +1,6 @@
-"""CLI options shared by every command that opens a dataset (info, run, compare) or prints a table (eval-ate,
-eval-mesh, compare), defined once."""
+"""CLI options defined once: those shared by every command that opens a dataset (info, run, compare) or
+prints a table (eval-ate, eval-mesh, compare), and each command's own as module-level aliases, so that a
+command's signature is one line per option."""
 
 from __future__ import annotations
 
@@ -8,8 +9,8 @@ from typing import Annotated
 
 import typer
 
-from nfslam.datasets import DATASETS, Sequence, open_sequence
-from nfslam.datasets.base import frame_range, span_text
+from nfslam.comparison import METHODS
+from nfslam.datasets import DATASETS
 from nfslam.errors import InputError
 
 DatasetOpt = Annotated[
@@ -52,56 +53,12 @@ CalibOpt = Annotated[
 ]
 
 
-def open_from_cli(
-    dataset: str,
-    root: Path | None,
-    seq: str | None,
-    pose_source: str | None = None,
-    vertical_correction: bool | None = None,
-    gt_poses: Path | None = None,
-    calib: Path | None = None,
-) -> Sequence:
-    """Open a sequence with only the options that apply to the chosen loader."""
-    options: dict = {}
-    if dataset == "kitti":
-        options = {"pose_source": pose_source, "vertical_correction": vertical_correction}
-    elif dataset == "folder":
-        options = {"pose_file": gt_poses, "calib_file": calib}
-    if seq is None and dataset == "kitti":
-        seq = "00"
-    return open_sequence(dataset, root, seq, **options)
-
-
 # No "a:b:step" in text rich prints: ":b:" is an emoji code.
 FRAMES_HELP = (
     "Frame range START:STOP (Python slice, STOP excluded), or START:STOP:STEP to run every STEP-th scan as if "
     "consecutive (fast motion on real data; its run directory is <name>-every<STEP>-<method>)."
 )
 FramesOpt = Annotated[str | None, typer.Option("--frames", help=FRAMES_HELP)]
-
-
-def parse_frames(text: str | None, n: int) -> range:
-    """`a:b` or `a:b:step` (Python slice semantics, negative counts from the end) → the frames it selects
-    within `n`; an InputError naming `--frames` for a bad range or a step that is not a positive integer."""
-    try:
-        return frame_range(text, n)
-    except ValueError as exc:
-        raise InputError(None, f"--frames '{text}' {exc}") from None
-
-
-def select_frames(sequence: Sequence, text: str | None) -> tuple[Sequence, tuple[int, int]]:
-    """What a command runs on for `--frames`: the sequence and `[start, stop)` for a:b (step 1, so run
-    directories and run.yaml name no stride), or a strided view and all of its frames."""
-    rows = parse_frames(text, len(sequence))
-    if rows.step == 1:
-        return sequence, (rows.start, rows.stop)
-    view = sequence.strided(rows.start, rows.stop, rows.step)
-    return view, (0, len(view))
-
-
-def frames_label(sequence: Sequence, span: tuple[int, int]) -> str:
-    """`0:25` or, for a strided view, the parent's scans it covers (`0:25:3`), for summaries."""
-    return span_text(sequence.rows[span[0] : span[1]])
 
 
 ConfigOpt = Annotated[
@@ -123,3 +80,263 @@ def table_style(markdown: bool, csv: bool) -> str:
     if markdown and csv:
         raise InputError(None, "give --markdown or --csv, not both")
     return "markdown" if markdown else "csv" if csv else "rich"
+
+
+# -- nfslam run ------------------------------------------------------------------------------------------
+PosesOpt = Annotated[
+    str | None,
+    typer.Option(
+        "--poses",
+        help="Map with known poses: 'gt' (the dataset's ground truth) or a KITTI/TUM pose file in the "
+        "frame of the dataset's ground-truth file (as a run's poses_kitti.txt), one pose per scan.",
+    ),
+]
+RunOutputOpt = Annotated[Path, typer.Option("--output", "-o", help="Folder the run directory is created in.")]
+TagOpt = Annotated[str | None, typer.Option("--tag", help="Suffix of the run directory name.")]
+OverwriteOpt = Annotated[bool, typer.Option("--overwrite", help="Replace an existing run directory.")]
+ResumeOpt = Annotated[
+    bool, typer.Option("--resume", help="Continue a killed or interrupted run from its last checkpoint.")
+]
+CheckpointEveryOpt = Annotated[int, typer.Option("--checkpoint-every", help="Frames between checkpoints (0: none).")]
+DeviceOpt = Annotated[str | None, typer.Option("--device", help="cpu or cuda. Overrides config key device.")]
+MeshOpt = Annotated[bool, typer.Option("--mesh/--no-mesh", help="Write mesh.ply after the last frame.")]
+MeshResolutionOpt = Annotated[
+    float | None,
+    typer.Option("--mesh-resolution", help="Marching-cubes cell size (m). Default: field.resolution."),
+]
+MeshLevelsOpt = Annotated[
+    int | None,
+    typer.Option("--mesh-levels", help="Mesh only the N coarsest levels' prediction (default: all)."),
+]
+ColorByLevelOpt = Annotated[
+    bool,
+    typer.Option("--color-by-level", help="Colour the mesh by what the finer levels add to the coarsest."),
+]
+ResolutionOpt = Annotated[
+    float | None, typer.Option("--resolution", help="Finest level edge (m). Overrides config key field.resolution.")
+]
+LevelsOpt = Annotated[int | None, typer.Option("--levels", help="Learnable levels. Overrides config key field.levels.")]
+ItersOpt = Annotated[
+    int | None, typer.Option("--iters", help="Mapping iterations per frame. Overrides config key mapping.iters.")
+]
+BatchSizeOpt = Annotated[
+    int | None,
+    typer.Option("--batch-size", help="Samples per iteration. Overrides config key mapping.batch_size."),
+]
+VoxelSizeOpt = Annotated[
+    float | None,
+    typer.Option("--voxel-size", help="Scan down-sampling (m). Overrides config key mapping.voxel_size."),
+]
+LossOpt = Annotated[str | None, typer.Option("--loss", help="mse or bce. Overrides config key mapping.loss.")]
+ReplayOpt = Annotated[
+    bool | None,
+    typer.Option("--replay/--no-replay", help="Replay near the sensor. Overrides config key mapping.replay.enabled."),
+]
+MinRangeOpt = Annotated[
+    float | None, typer.Option("--min-range", help="Metres. Overrides config key preprocess.min_range.")
+]
+MaxRangeOpt = Annotated[
+    float | None, typer.Option("--max-range", help="Metres. Overrides config key preprocess.max_range.")
+]
+SemanticsOpt = Annotated[
+    bool | None,
+    typer.Option(
+        "--semantics/--no-semantics",
+        help="Learn SemanticKITTI classes with the geometry (needs labels/*.label); the mesh is coloured "
+        "by class and mesh_labels.npy written. Overrides config key semantics.enabled.",
+    ),
+]
+SemanticEncodingOpt = Annotated[
+    str | None,
+    typer.Option("--semantic-encoding", help="onehot or embedding. Overrides config key semantics.encoding."),
+]
+
+# -- nfslam compare --------------------------------------------------------------------------------------
+CompareSeqOpt = Annotated[
+    str | None,
+    typer.Option(
+        "--seq",
+        "-s",
+        help="Sequences, comma-separated: 00,05. Default: the loader's own (KITTI 00, MaiCity 01; the folder "
+        "loader's --root is its one sequence).",
+    ),
+]
+BaselinesOpt = Annotated[
+    str, typer.Option("--baselines", "-b", help=f"Methods, comma-separated: {', '.join(METHODS)}.")
+]
+CompareOutputOpt = Annotated[Path, typer.Option("--output", "-o", help="Folder of run directories.")]
+RerunOpt = Annotated[bool, typer.Option("--rerun", help="Run methods again even when their run exists.")]
+BaselineConfigOpt = Annotated[
+    Path | None, typer.Option("--baseline-config", help="Baseline parameters (default configs/baselines.yaml).")
+]
+
+# -- nfslam eval-ate and eval-mesh -----------------------------------------------------------------------
+SaveOpt = Annotated[
+    bool, typer.Option("--save/--no-save", help="Write the figures into each run directory's metrics.json.")
+]
+AtePathsArg = Annotated[
+    list[Path],
+    typer.Argument(
+        help="Run directories, folders of them (searched recursively), or pose files (these need --gt).",
+        show_default=False,
+    ),
+]
+AteGtOpt = Annotated[
+    Path | None,
+    typer.Option(
+        "--gt",
+        help="Ground-truth pose file (KITTI 3×4 or TUM). Required for pose files; for run directories it "
+        "replaces the dataset's own ground truth (sliced to the run's frame range when longer).",
+    ),
+]
+PoseFormatOpt = Annotated[str, typer.Option("--format", help="Pose file format: auto (detected), kitti or tum.")]
+AlignOpt = Annotated[
+    str,
+    typer.Option(
+        "--align",
+        help="Alignment before ATE: se3 (Umeyama, as evo_ape -a), sim3 (with scale, as -as), origin "
+        "(first poses), none.",
+    ),
+]
+AllowPartialOpt = Annotated[
+    bool,
+    typer.Option("--allow-partial", help="Evaluate the common prefix when pose counts differ."),
+]
+MaxDiffOpt = Annotated[
+    float, typer.Option("--t-max-diff", help="TUM files: largest timestamp difference to associate (s).")
+]
+PlotOpt = Annotated[
+    bool, typer.Option("--plot", help="Write ate.png per run: top view coloured by error, error over distance.")
+]
+PlotDirOpt = Annotated[
+    Path | None,
+    typer.Option(
+        "--plot-dir",
+        help="Folder for the plots (default: each run directory; for pose files the current folder).",
+    ),
+]
+MeshPredsArg = Annotated[
+    list[Path],
+    typer.Argument(
+        help="Predicted meshes or point clouds (PLY), or run directories holding mesh.ply (or folders of them).",
+        show_default=False,
+    ),
+]
+MeshGtOpt = Annotated[
+    Path | None,
+    typer.Option(
+        "--gt",
+        help="Ground-truth mesh or point cloud. Default for run directories: the dataset's map "
+        "(simulator gt_cloud.ply / gt_mesh.ply, MaiCity gt_map_pc_mai.ply), assumed in the run's LiDAR "
+        "world frame.",
+    ),
+]
+VoxelOpt = Annotated[float, typer.Option("--voxel", help="Voxel down-sampling of both sides (m); 0: off.")]
+AccTruncOpt = Annotated[
+    float, typer.Option("--acc-trunc", help="Accuracy ignores predicted points farther than this (m).")
+]
+CompTruncOpt = Annotated[
+    float, typer.Option("--comp-trunc", help="Completeness clamps ground-truth distances at this (m).")
+]
+ThresholdOpt = Annotated[
+    float, typer.Option("--threshold", help="Precision / recall / F-score distance threshold (m).")
+]
+CropOpt = Annotated[
+    bool, typer.Option("--crop/--no-crop", help="Crop the prediction to the ground truth's bounding box.")
+]
+CropMarginOpt = Annotated[float, typer.Option("--crop-margin", help="Enlarge the crop box by this on every axis (m).")]
+SampleDensityOpt = Annotated[float, typer.Option("--sample-density", help="Mesh sampling density (points per m²).")]
+SamplePointsOpt = Annotated[
+    int | None, typer.Option("--sample-points", help="Sample exactly this many points per mesh instead.")
+]
+MaxPointsOpt = Annotated[
+    int,
+    typer.Option("--max-points", help="Most points sampled at once (larger meshes: in down-sampled pieces)."),
+]
+SeedOpt = Annotated[int, typer.Option("--seed", help="Seed of the uniform mesh sampler.")]
+SaveErrorsOpt = Annotated[
+    Path | None,
+    typer.Option("--save-errors", help="Write the evaluated predicted points coloured by error (PLY)."),
+]
+SemanticEvalOpt = Annotated[
+    bool,
+    typer.Option(
+        "--semantics",
+        help="Also per-class and mean IoU of the class-labelled mesh (a run made with --semantics --mesh) "
+        "against labelled ground truth (simulator gt_cloud.label, else the run's labelled scans at "
+        "ground-truth poses), by nearest-neighbour transfer.",
+    ),
+]
+SemanticPlotOpt = Annotated[
+    Path | None,
+    typer.Option("--semantic-plot", help="With --semantics: write a top view of the class-coloured mesh (PNG)."),
+]
+SemanticMaxDistOpt = Annotated[
+    float,
+    typer.Option("--semantic-max-dist", help="Ground-truth points farther from the mesh are unmapped (m)."),
+]
+
+# -- nfslam simulate -------------------------------------------------------------------------------------
+SimOutArg = Annotated[Path, typer.Argument(help="Root folder to create (KITTI layout: sequences/00, poses/00.txt).")]
+SimPresetOpt = Annotated[str, typer.Option("--preset", help="tiny (seconds, for tests) or town (a loop, ~560 scans).")]
+SimSeedOpt = Annotated[int | None, typer.Option("--seed", help="Random seed for the scene and the sensor noise.")]
+SimFramesOpt = Annotated[
+    str | None,
+    typer.Option(
+        "--frames",
+        help="N scans, or a cut A:B (A: to the end) of the route's or trajectory's frames, re-based so frame A "
+        "is the identity (default: the preset's count, or the whole trajectory file).",
+    ),
+]
+AzimuthStepsOpt = Annotated[int | None, typer.Option("--azimuth-steps", help="Columns per revolution.")]
+SimMaxRangeOpt = Annotated[float | None, typer.Option("--max-range", help="Maximum range in metres.")]
+NoiseOpt = Annotated[float | None, typer.Option("--noise", help="Range noise sigma in metres.")]
+DropoutOpt = Annotated[float | None, typer.Option("--dropout", help="Fraction of returns randomly dropped.")]
+MotionDistortionOpt = Annotated[
+    bool | None,
+    typer.Option(
+        "--motion-distortion/--no-motion-distortion",
+        help="Cast each column from the pose at its own time (and write point_times/).",
+    ),
+]
+PoseSweepTimeOpt = Annotated[
+    float | None,
+    typer.Option(
+        "--pose-sweep-time",
+        help="With motion distortion: where in the sweep (0-1) the frame pose is taken; KISS-ICP 1.3 uses 1.",
+    ),
+]
+SpeedOpt = Annotated[float | None, typer.Option("--speed", metavar="M/S", help="Cruising speed on straights.")]
+TurnSpeedOpt = Annotated[float | None, typer.Option("--turn-speed", metavar="M/S", help="Speed through turns.")]
+TurnRadiusOpt = Annotated[
+    float | None,
+    typer.Option("--turn-radius", metavar="M", help="Corner radius (yaw rate = turn speed / radius)."),
+]
+StartSpeedOpt = Annotated[float | None, typer.Option("--start-speed", metavar="M/S", help="Speed at the first scan.")]
+VibrationOpt = Annotated[
+    float | None,
+    typer.Option("--vibration", metavar="DEG", help="Per-frame roll/pitch jitter of the sensor (std, degrees)."),
+]
+GradeOpt = Annotated[
+    float | None,
+    typer.Option("--grade", metavar="FRACTION", help="Road grade along the route's first leg (0.08 = 8 %)."),
+]
+TrajectoryOpt = Annotated[
+    Path | None,
+    typer.Option(
+        "--trajectory",
+        metavar="FILE",
+        help="Drive this KITTI (3x4, camera frame) or TUM pose file instead of the street grid: one scan per "
+        "pose, a procedural street built around the path.",
+    ),
+]
+SimCalibOpt = Annotated[
+    Path | None,
+    typer.Option(
+        "--calib",
+        metavar="FILE",
+        help="KITTI calib.txt whose Tr takes a KITTI trajectory's camera poses to the LiDAR "
+        "(default: the simulator's own Tr).",
+    ),
+]
+ForceOpt = Annotated[bool, typer.Option("--force", help="Replace OUT if it exists.")]

@@ -42,6 +42,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from nfslam.errors import InputError
+from nfslam.results import atomic_path
 
 if TYPE_CHECKING:
     import open3d
@@ -369,12 +370,7 @@ def save_errors(result: MeshResult, path: Path) -> Path:
     pcd = o3d.t.geometry.PointCloud(o3d.core.Tensor(result.pred_xyz.astype(np.float32)))
     pcd.point["colors"] = o3d.core.Tensor(colors)
     pcd.point["error"] = o3d.core.Tensor(result.d_pred.astype(np.float32)[:, None])
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}.ply")
-    try:
+    with atomic_path(path) as tmp:
         if not o3d.t.io.write_point_cloud(str(tmp), pcd):
             raise InputError(path, "Open3D could not write the file")
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
     return path

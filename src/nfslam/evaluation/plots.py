@@ -8,12 +8,12 @@ machines without a display; written under a temporary name and renamed.
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import numpy as np
 
 from nfslam.evaluation.ate import AteResult
+from nfslam.results import atomic_path
 
 AXIS_NAMES = "xyz"
 
@@ -74,12 +74,9 @@ def plot_ate(result: AteResult, path: Path, title: str | None = None) -> Path:
         + (f" ({pct:.2f} % of {result.path_length:.0f} m)" if pct is not None else "")
     )
     fig.tight_layout()
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}.png")
     try:
-        fig.savefig(tmp, dpi=120, format="png")
-        os.replace(tmp, path)
+        with atomic_path(path) as tmp:
+            fig.savefig(tmp, dpi=120, format="png")
     finally:
         plt.close(fig)
-        if tmp.exists():
-            tmp.unlink()
     return path

@@ -119,7 +119,7 @@ def aggregated_ground_truth(
     LiDAR world), range-cropped and voxel-down-sampled with the most frequent class per voxel."""
     import torch
 
-    from nfslam.geometry import voxel_downsample
+    from nfslam.geometry import range_mask, voxel_downsample
     from nfslam.semantics.training import voxel_mode_labels
 
     if not sequence.has_labels:
@@ -129,8 +129,7 @@ def aggregated_ground_truth(
     clouds, classes = [], []
     for i in frames:  # one array operation per scan
         frame = sequence[i]
-        r = np.linalg.norm(frame.points, axis=1)
-        keep = (r >= min_range) & (r <= max_range)
+        keep = range_mask(frame.points, min_range, max_range)
         pose = np.asarray(sequence.gt_poses[i], dtype=np.float64)
         clouds.append(frame.points[keep].astype(np.float64) @ pose[:3, :3].T + pose[:3, 3])
         classes.append(to_train_ids(frame.labels)[keep])

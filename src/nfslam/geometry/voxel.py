@@ -106,9 +106,3 @@ def voxel_downsample(points: torch.Tensor, size: float, reduce: str = "mean") ->
     sums = torch.zeros((m, 3), dtype=points.dtype, device=points.device).index_add_(0, inverse, points)
     counts = torch.bincount(inverse, minlength=m).to(points.dtype)
     return sums / counts[:, None]
-
-
-def crop_range(points: torch.Tensor, min_range: float, max_range: float) -> torch.Tensor:
-    """Points whose distance from the sensor (the origin) lies in [min_range, max_range]."""
-    r = torch.linalg.vector_norm(points, dim=1)
-    return points[(r >= min_range) & (r <= max_range)]

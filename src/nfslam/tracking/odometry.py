@@ -80,7 +80,7 @@ class FieldOdometry:
         self.poses: list[np.ndarray] = []
         self.times: list[float] = []
         self.fits: list[float] = []  # fit cost of each tracked frame's scan at its pose
-        self.device = getattr(field, "device", torch.device("cpu"))
+        self.device = field.device
 
     def tracking_points(self, points: np.ndarray, index: int) -> torch.Tensor:
         """The scan down-sampled for tracking, at most `max_points` of it (a subset fixed by the frame index,

@@ -27,7 +27,11 @@ from nfslam.tracking.options import TrackingOptions
 
 
 class SignedDistanceField(Protocol):
+    """What the tracker reads of a field: its levels, where its tensors live, and its voxel edges."""
+
     num_levels: int
+    device: torch.device
+    voxel_sizes: list[float]  # m, coarse → fine
 
     def sdf(self, points: torch.Tensor, levels: int | None = None) -> tuple[torch.Tensor, torch.Tensor]: ...
 
@@ -108,10 +112,10 @@ class Tracker:
     def track(self, points: torch.Tensor, initial: torch.Tensor) -> TrackResult:
         """Optimise the pose of `points` (N, 3, LiDAR frame) starting from `initial` (4×4)."""
         o = self.options
-        device = getattr(self.field, "device", points.device)
+        device = self.field.device
         points = points.to(device, torch.float32)
         initial = initial.to(device, torch.float64)
-        points = self._spatial_order(points, initial)
+        points = self.spatial_order(points, initial)
         levels_all = self.levels_all
         start_residual, start_valid = self.robust_mean(points, initial, levels_all)
         # Enough points must lie where the first stage looks (its coarse levels, whose voxels are larger
@@ -121,7 +125,7 @@ class Tracker:
             _, start_valid = self.robust_mean(points, initial, first_levels)
         if start_valid < o.min_valid_ratio:
             return TrackResult(initial, 0, start_valid, start_residual, start_residual, "few-valid")
-        step = self._gauss_newton if o.optimizer == "gn" else self._gradient_descent
+        step = self.gauss_newton if o.optimizer == "gn" else self._gradient_descent
         pose, iterations, flags = step(points, initial)
         residual, valid = self.robust_mean(points, pose, levels_all)
         correction = float(torch.linalg.norm(pose[:3, 3] - initial[:3, 3]))
@@ -137,13 +141,13 @@ class Tracker:
         # a degenerate scan keeps the start pose only along the directions it does not constrain
         return TrackResult(pose, iterations, valid, residual, start_residual, flags)
 
-    def _spatial_order(self, points: torch.Tensor, pose: torch.Tensor) -> torch.Tensor:
+    def spatial_order(self, points: torch.Tensor, pose: torch.Tensor) -> torch.Tensor:
         """The points sorted by the key of the finest voxel they fall in at `pose`, the order of the grid's
         sorted keys. Every field evaluation binary-searches those keys; queries in key order reuse the
         cache lines of the previous search, and they stay nearly in order as the pose moves by centimetres:
         about 10 % less tracking time per KITTI scan (eval/bench_tracking_speed.py). The poses change by
         1e-14 m (the Gauss-Newton sums run in another order)."""
-        cell = getattr(self.field, "voxel_sizes", [self.options.voxel_size])[-1]
+        cell = self.field.voxel_sizes[-1]
         keys, _ = voxel_keys(transform_points(pose, points), cell)
         return points[torch.argsort(keys)]
 
@@ -191,7 +195,7 @@ class Tracker:
             sdf, valid = self.field.sdf(q, levels=levels)
         return self._bounded_cost(sdf, valid, k).reshape(poses.shape[0], -1).mean(dim=1)
 
-    def _gauss_newton(self, points: torch.Tensor, pose: torch.Tensor) -> tuple[torch.Tensor, int, str]:
+    def gauss_newton(self, points: torch.Tensor, pose: torch.Tensor) -> tuple[torch.Tensor, int, str]:
         """Levenberg–Marquardt: a step that raises the robust cost is refused and the damping raised;
         steps are clamped to a trust region so that one bad linearisation cannot throw the pose off the map.
 
