@@ -136,10 +136,7 @@ def trained_field(sim_tiny: Path):
     from nfslam.runconfig import load_run_config
     from nfslam.tracking.odometry import FieldOdometry
 
-    # Without the preset's first-frame budget (150 iterations): the field these basins were measured on.
-    # Mapped with it, the decoders sharpen while they still train and gradient descent (the `paper`
-    # preset's optimiser, which runs without that budget) recovers 3 of 8 instead of 6; Gauss–Newton 7 of 8.
-    config = load_run_config("kitti", {"mapping": {"first_frame_iters": 0}})
+    config = load_run_config("kitti")
     seq = open_sequence("kitti", sim_tiny, "00")
     pipe = Pipeline(config, seq, seq.gt_poses)
     k = 5
