@@ -13,14 +13,17 @@ from nfslam.baselines import load_baseline_settings, run_baseline
 from nfslam.datasets import open_sequence
 from nfslam.results import Run
 
-# Measured on this machine (kiss-icp 1.3.0, open3d 0.20), ATE RMSE after SE(3) alignment, 25 frames:
+# Measured on this machine, ATE RMSE after SE(3) alignment, 25 frames (kiss-icp 1.3.0, open3d 0.20, genz-icp 0.3.2):
 #   kiss-icp: 0.339 m vs official, 0.031 m vs SemanticKITTI;  icp: 0.269 m vs official, 0.132 m vs SemanticKITTI.
+#   genz-icp (its defaults): 0.347 m vs official, 0.021 m vs SemanticKITTI.
 # The official file is ~0.3 m off the scans over these frames (../shared/data/README.md), hence its bounds.
 BOUNDS = {
     ("kiss-icp", "official"): 0.45,
     ("kiss-icp", "semantickitti"): 0.06,
     ("icp", "official"): 0.40,
     ("icp", "semantickitti"): 0.25,
+    ("genz-icp", "official"): 0.45,
+    ("genz-icp", "semantickitti"): 0.04,
 }
 
 
@@ -32,7 +35,7 @@ def ate_rmse(estimate: np.ndarray, reference: np.ndarray) -> float:
     return float(ape.get_statistic(metrics.StatisticsType.rmse))
 
 
-@pytest.mark.parametrize("method", ["kiss-icp", "icp"])
+@pytest.mark.parametrize("method", ["kiss-icp", "icp", "genz-icp"])
 def test_baseline_on_kitti_tiny(method: str, kitti_tiny: Path, tmp_path: Path) -> None:
     settings = load_baseline_settings()
     runs = {}
@@ -46,17 +49,20 @@ def test_baseline_on_kitti_tiny(method: str, kitti_tiny: Path, tmp_path: Path) -
         error = ate_rmse(run.poses, gt)
         assert error < BOUNDS[(method, source)], f"{method} vs {source}: ATE {error:.3f} m"
         runs[source] = run
-    # the same scans give the same poses (in the LiDAR frame both runs are the same odometry)
+    # the same scans give the same poses (in the LiDAR frame both runs are the same odometry). For genz-icp
+    # this needs a process per run (nfslam.genz_worker: a C++ static carried 5 cm from one run to the next);
+    # what is left is TBB's parallel sums, measured 5e-13 m.
     a = runs["official"].sequence().from_gt_file_frame(runs["official"].poses)
     b = runs["semantickitti"].sequence().from_gt_file_frame(runs["semantickitti"].poses)
     np.testing.assert_allclose(np.linalg.inv(a[0]) @ a, np.linalg.inv(b[0]) @ b, atol=1e-9)
 
 
-# Simulated tiny preset (seed 0, clean scans, exact ground truth); measured: kiss-icp 0.079 m, icp 0.034 m.
-SIM_BOUNDS = {"kiss-icp": 0.15, "icp": 0.08}
+# Simulated tiny preset (seed 0, clean scans, exact ground truth); measured: kiss-icp 0.079 m, icp 0.034 m,
+# genz-icp 0.012 m.
+SIM_BOUNDS = {"kiss-icp": 0.15, "icp": 0.08, "genz-icp": 0.025}
 
 
-@pytest.mark.parametrize("method", ["kiss-icp", "icp"])
+@pytest.mark.parametrize("method", ["kiss-icp", "icp", "genz-icp"])
 def test_baseline_on_simulated_tiny(method: str, sim_tiny: Path, tmp_path: Path) -> None:
     seq = open_sequence("kitti", sim_tiny, "00")
     assert seq.name == "sim-tiny-00" and not seq.options["vertical_correction"]

@@ -21,22 +21,24 @@ def parse_markdown_table(text: str) -> list[dict[str, str]]:
 
 def test_compare_on_kitti_tiny(kitti_tiny: Path, tmp_path: Path) -> None:
     out = tmp_path / "results"
-    args = ["compare", "--root", kitti_tiny, "--seq", "00", "--baselines", "kiss-icp,icp", "-o", out]
+    args = ["compare", "--root", kitti_tiny, "--seq", "00", "--baselines", "kiss-icp,icp,genz-icp", "-o", out]
     result = run_cli(*args, "--pose-source", "semantickitti", "--markdown")
     assert result.returncode == 0, result.stderr
     rows = {r["Method"]: r for r in parse_markdown_table(result.stdout)}
-    assert set(rows) == {"kiss-icp", "icp"}
+    assert set(rows) == {"kiss-icp", "icp", "genz-icp"}
     ate = {m: float(r["kitti-00 ATE [m]"].strip("*")) for m, r in rows.items()}
-    assert ate["kiss-icp"] < 0.06 and ate["icp"] < 0.25, ate  # measured 0.031 / 0.132 (see test_baselines)
-    assert rows["kiss-icp"]["kitti-00 ATE [m]"].startswith("**")  # best of the column in bold
-    for method in ("kiss-icp", "icp"):
+    # measured 0.031 / 0.132 / 0.021 (see test_baselines)
+    assert ate["kiss-icp"] < 0.06 and ate["icp"] < 0.25 and ate["genz-icp"] < 0.04, ate
+    best = min(ate, key=ate.get)
+    assert all(r["kitti-00 ATE [m]"].startswith("**") == (m == best) for m, r in rows.items())  # best in bold
+    for method in ("kiss-icp", "icp", "genz-icp"):
         assert (out / f"kitti-00-{method}" / "metrics.json").is_file()
 
     # a second call reuses the runs and, against the official file, shows the ~0.3 m offset of that file
     again = run_cli(*args)
     assert again.returncode == 0, again.stderr
     assert "reused existing runs" in again.stderr
-    assert "kiss-icp" in again.stdout and "icp" in again.stdout and "ATE" in again.stdout
+    assert all(m in again.stdout for m in ("kiss-icp", "icp", "genz-icp")) and "ATE" in again.stdout
     assert "0.339" in again.stdout or "0.34" in again.stdout
 
 

@@ -58,7 +58,7 @@ def test_frame_contract_and_files(tmp_path: Path, seq, kitti_tiny: Path) -> None
     assert Path(info["root"]).is_absolute()
     assert info["options"]["pose_source"] == "official"
     assert info["config"] == {"mapping": {"iters": 50}, "path": "/x"}
-    assert set(info["versions"]) == {"nfslam", "torch", "open3d", "kiss-icp", "evo", "numpy"}
+    assert set(info["versions"]) == {"nfslam", "torch", "open3d", "kiss-icp", "genz-icp", "evo", "numpy"}
     assert info["created"] and info["method"] == "gt"
 
     run = Run.load(run_dir)

@@ -20,7 +20,7 @@ from nfslam.results import Run, run_dir_name
 if TYPE_CHECKING:
     from nfslam.runconfig import RunConfig
 
-METHODS = ("kiss-icp", "icp", "nfslam")
+METHODS = ("kiss-icp", "icp", "genz-icp", "nfslam")
 Runner = Callable[[Sequence, Path, tuple[int, int], Callable[[int], None]], Path]
 Selection = tuple[Sequence, tuple[int, int]]  # a sequence (or strided view) and its frame range
 

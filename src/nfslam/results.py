@@ -59,6 +59,7 @@ _VERSIONED = {
     "torch": ("torch",),
     "open3d": ("open3d", "open3d-cpu"),
     "kiss-icp": ("kiss-icp", "kiss_icp"),
+    "genz-icp": ("genz-icp", "genz_icp"),
     "evo": ("evo",),
     "numpy": ("numpy",),
 }

@@ -1,4 +1,4 @@
-"""Baseline odometries (KISS-ICP, Open3D point-to-plane ICP) behind one interface, and their runner.
+"""Baseline odometries (KISS-ICP, GenZ-ICP, Open3D point-to-plane ICP) behind one interface, and their runner.
 
 The runner writes the same run directory as `nfslam run`, so every evaluator and `nfslam compare`
 treats ours and theirs alike.
@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
+from nfslam.baselines.genz import GenzIcpOdometry
 from nfslam.baselines.icp import PointToPlaneIcp
 from nfslam.baselines.kiss import KissIcpOdometry
 from nfslam.baselines.odometry import Odometry
@@ -21,7 +22,7 @@ from nfslam.errors import InputError
 from nfslam.frameloop import FrameRecord, run_frames
 from nfslam.results import RunWriter
 
-BASELINES = ("kiss-icp", "icp")
+BASELINES = ("kiss-icp", "icp", "genz-icp")
 
 __all__ = [
     "BASELINES",
@@ -40,6 +41,8 @@ def make_odometry(name: str, settings: BaselineSettings) -> Odometry:
         return KissIcpOdometry(settings.kiss_icp)
     if name == "icp":
         return PointToPlaneIcp(settings.icp)
+    if name == "genz-icp":
+        return GenzIcpOdometry(settings.genz_icp)
     raise InputError(None, f"unknown baseline '{name}' (use one of {', '.join(BASELINES)})")
 
 

@@ -46,16 +46,38 @@ class KissIcpSettings:
 
 
 @dataclass
+class GenzIcpSettings:
+    """GenZ-ICP 0.3.2's own defaults (`genz_icp.config.GenZConfig`); deskew as KISS-ICP's row (where point
+    times exist), as its tuning guide advises for vehicles. No thread count: its pipeline takes none."""
+
+    min_range: float = 0.3
+    max_range: float = 100.0
+    deskew: Literal["auto", "on", "off"] = "auto"  # auto: when the loader gives per-point timestamps
+    voxel_size: float | None = 0.3  # m, local map voxels; None: its heuristic, max_range / 100
+    map_cleanup_radius: float = 100.0  # m, local map kept around the sensor
+    desired_num_voxelized_points: int = 2000  # the scan's adaptive voxel filter aims at this many points
+    planarity_threshold: float = 0.2  # surface variation below which a map neighbourhood counts as planar
+    max_points_per_voxel: int = 1
+    initial_threshold: float = 2.0  # m, correspondence threshold until enough motion is seen
+    min_motion_th: float = 0.1  # m, motion below which the adaptive threshold is not updated
+    max_num_iterations: int = 100
+    convergence_criterion: float = 1e-4
+
+
+@dataclass
 class BaselineSettings:
     icp: IcpSettings = field(default_factory=IcpSettings)
     kiss_icp: KissIcpSettings = field(default_factory=KissIcpSettings)
+    genz_icp: GenzIcpSettings = field(default_factory=GenzIcpSettings)
 
-    def of(self, method: str) -> IcpSettings | KissIcpSettings:
-        """The settings of baseline `method` ("icp", "kiss-icp"): what its run.yaml records."""
+    def of(self, method: str) -> IcpSettings | KissIcpSettings | GenzIcpSettings:
+        """The settings of baseline `method` ("icp", "kiss-icp", "genz-icp"): what its run.yaml records."""
         if method == "icp":
             return self.icp
         if method == "kiss-icp":
             return self.kiss_icp
+        if method == "genz-icp":
+            return self.genz_icp
         raise KeyError(f"no settings for baseline '{method}'")
 
 

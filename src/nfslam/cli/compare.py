@@ -54,7 +54,7 @@ def compare(
     gt_poses: GtPosesOpt = None,
     calib: CalibOpt = None,
 ) -> None:
-    """Run KISS-ICP, ICP (and nfslam) on sequences and compare their ATE in one table (the paper's Table I).
+    """Run KISS-ICP, ICP, GenZ-ICP (and nfslam) on sequences and compare their ATE in one table (the paper's Table I).
 
     An existing nfslam run is reused only if it was made with the preset asked for now (`--config`, or the
     dataset's default), so that the table never shows one preset's figures under another's name."""
