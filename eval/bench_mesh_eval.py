@@ -1,7 +1,8 @@
 """Benchmark: `nfslam eval-mesh` on a 1-million-point prediction against a 1-million-point ground truth.
 
-Prints a table of wall time per stage (load + sample, crop + down-sample + nearest neighbours, total).
-Run on a quiet machine:  .venv/bin/python eval/bench_mesh_eval.py [--points 1000000]
+Prints a table of wall time per stage (load + sample, crop + down-sample + nearest neighbours, total) and
+writes the figures to `--out` (commit, date, machine, command beside them; rendered into docs/benchmarks.md).
+Run on a quiet machine:  .venv/bin/python eval/bench_mesh_eval.py [--points 1000000] [--out eval/results/mesh_eval.json]
 """
 
 from __future__ import annotations
@@ -13,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 import open3d as o3d
+from provenance import ROOT, header, markdown_table, section, write_json
 from rich.console import Console
 from rich.table import Table
 
@@ -35,10 +37,39 @@ def street_mesh(size: float = 60.0, cells: int = 400) -> o3d.geometry.TriangleMe
     return ground
 
 
-def main() -> None:
+COLUMNS = ("stage", "seconds")
+
+
+def title(doc: dict) -> str:
+    return f"eval-mesh, {doc['points']:,} predicted (mesh-sampled) vs {doc['points']:,} ground-truth points"
+
+
+def rows(doc: dict) -> list[list[str]]:
+    t = doc["seconds"]
+    return [
+        ["read PLYs + sample the mesh", f"{t['load_and_sample']:.2f}"],
+        ["crop + 2 cm down-sampling + NN both ways", f"{t['crop_downsample_nn']:.2f}"],
+        ["total", f"{t['total']:.2f}"],
+        ["accuracy / completeness (cm)", f"{doc['accuracy_m'] * 100:.2f} / {doc['completeness_m'] * 100:.2f}"],
+        ["points after down-sampling (pred / gt)", f"{doc['pred_points']:,} / {doc['gt_points']:,}"],
+    ]
+
+
+def markdown(doc: dict) -> str:
+    """docs/benchmarks.md's section: provenance and the seconds per stage."""
+    about = (
+        "`nfslam eval-mesh`'s code on a synthetic street (a wavy ground sheet with a row of boxes, 60 m across) "
+        "against the same street 3 cm higher, sampled to the same number of points on both sides."
+    )
+    return section("eval-mesh speed", about, doc, [], [f"{title(doc)}:", "", *markdown_table(COLUMNS, rows(doc))])
+
+
+def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--points", type=int, default=1_000_000, help="points on each side")
-    args = parser.parse_args()
+    parser.add_argument("--out", type=Path, default=ROOT / "eval" / "results" / "mesh_eval.json")
+    args = parser.parse_args(argv)
+    doc = header("mesh_eval")
     n = args.points
     with tempfile.TemporaryDirectory() as tmp:
         gt_mesh = street_mesh()
@@ -55,16 +86,22 @@ def main() -> None:
         t1 = time.perf_counter()
         result = evaluate_geometries(g_pred, g_gt, options)
         t2 = time.perf_counter()
+    doc.update({
+        "points": n,
+        "seconds": {"load_and_sample": t1 - t0, "crop_downsample_nn": t2 - t1, "total": t2 - t0},
+        "accuracy_m": float(result.accuracy), "completeness_m": float(result.completeness),
+        "pred_points": int(result.pred_points), "gt_points": int(result.gt_points),
+    })  # fmt: skip
 
-    table = Table(title=f"eval-mesh, {n:,} predicted (mesh-sampled) vs {n:,} ground-truth points")
-    for column in ("stage", "seconds"):
+    table = Table(title=title(doc))
+    for column in COLUMNS:
         table.add_column(column, justify="right" if column == "seconds" else "left")
-    table.add_row("read PLYs + sample the mesh", f"{t1 - t0:.2f}")
-    table.add_row("crop + 2 cm down-sampling + NN both ways", f"{t2 - t1:.2f}")
-    table.add_row("total", f"{t2 - t0:.2f}")
-    table.add_row("accuracy / completeness (cm)", f"{result.accuracy * 100:.2f} / {result.completeness * 100:.2f}")
-    table.add_row("points after down-sampling (pred / gt)", f"{result.pred_points:,} / {result.gt_points:,}")
-    Console().print(table)
+    for row in rows(doc):
+        table.add_row(*row)
+    console = Console()
+    console.print(table)
+    write_json(args.out, doc)
+    console.print(f"wrote {args.out}", highlight=False)
 
 
 if __name__ == "__main__":

@@ -39,7 +39,6 @@ import hashlib
 import json
 import os
 import re
-import subprocess
 import sys
 import time
 from collections.abc import Callable
@@ -50,6 +49,7 @@ from pathlib import Path
 import numpy as np
 import torch
 import yaml
+from provenance import git_info, write_json  # eval/ is on the path: run as a script or by render_report
 from rich.console import Console
 from rich.table import Table
 from scipy.spatial.transform import Rotation
@@ -58,7 +58,7 @@ from nfslam.baselines import load_baseline_settings, make_odometry
 from nfslam.datasets import Frame, Sequence, StridedSequence, open_sequence
 from nfslam.evaluation.ate import TrajectoryPair, evaluate_pair
 from nfslam.pipeline import Pipeline
-from nfslam.results import atomic_write_text, package_versions
+from nfslam.results import package_versions
 from nfslam.runconfig import RunConfig, load_run_config
 from nfslam.simulate import SimConfig, simulate
 from nfslam.simulate.trajectory import build_route, frame_times
@@ -509,15 +509,6 @@ def run_cell(cell: Cell, args: argparse.Namespace, sims: dict, base: RunConfig) 
     return {**record, **cell_figures(cell, sequence, frames, config, args.threads)}
 
 
-def git_info() -> dict:
-    """HEAD's commit and the files the working tree changes (the benchmark ran on those)."""
-
-    def git(*cmd: str) -> str:
-        return subprocess.run(["git", *cmd], cwd=ROOT, capture_output=True, text=True, check=False).stdout.strip()
-
-    return {"commit": git("rev-parse", "HEAD"), "changed_files": git("status", "--porcelain").splitlines()}
-
-
 def header(args: argparse.Namespace, config: RunConfig) -> dict:
     """Everything about this run that is not a cell: commit, date, machine, command, thresholds."""
     return {
@@ -540,12 +531,6 @@ def header(args: argparse.Namespace, config: RunConfig) -> dict:
         "peak_rotation_deg_per_frame": "largest rotation (any axis) between consecutive fed frames",
         "max_step_m": "longest translation between consecutive fed frames, from the ground truth",
     }
-
-
-def write_json(path: Path, doc: dict) -> None:
-    """Write `doc` atomically (`results.atomic_write_text`): a reader never sees half a file."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    atomic_write_text(path, json.dumps(doc, indent=1) + "\n")
 
 
 # -- output -------------------------------------------------------------------------------------------------

@@ -37,7 +37,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from bench_motion import git_info, write_json  # eval/ is on the path: run as a script or by render_report
+from provenance import git_info, write_json  # eval/ is on the path: run as a script or by render_report
 
 from nfslam.results import Run, read_metrics
 

@@ -1,7 +1,7 @@
 """Tracking bias: where the field puts measured surfaces, and where it moves a correctly placed scan.
 
-    python eval/bench_tracking.py --root SIM_TOWN [--presets kitti tiny] [--mapped 40] [--tracked 10]
-                                  [--set '{"mapping": {"target": "plane"}}' ...]
+    python eval/bench_tracking.py --root SIM_TOWN [--presets kitti tiny] [--mapped 40] [--tracked 30]
+                                  [--set '{"mapping": {"target": "plane"}}' ...] [--out eval/results/tracking.json]
 
 Maps frames 0:`mapped` of a sequence with ground-truth poses, then tracks each of the next `tracked` scans
 (every third one) starting *from its ground-truth pose*, against the field mapped so far (which has not
@@ -11,7 +11,9 @@ the only surface below the sensor). Also printed: the median field value at the 
 points at their own poses (0 for a field whose zero level set passes through the measurements).
 
 Each `--set` is a JSON config override run for every preset (and the presets as they are). SIM_TOWN is a
-simulated town (`nfslam simulate SIM_TOWN --preset town`); any sequence in the KITTI layout works.
+simulated town (`nfslam simulate SIM_TOWN --preset town`); any sequence in the KITTI layout works. The
+figures go to `--out` (commit, date, machine, command and how the data was simulated beside them; rendered
+into docs/benchmarks.md).
 """
 
 from __future__ import annotations
@@ -22,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from provenance import ROOT, dataset, dataset_text, header, markdown_table, section, write_json
 from rich.console import Console
 from rich.table import Table
 
@@ -76,6 +79,31 @@ def bias(root: Path, preset: str, overrides: dict, mapped: int, tracked: int) ->
     }
 
 
+COLUMNS = ("preset", "override", "field at own points mm", "dx mm", "dy mm", "dz mm (sd)", "roll °", "pitch °")
+
+
+def rows(doc: dict) -> list[list[str]]:
+    return [
+        [
+            r["preset"], r["override"], f"{r['own'] * 1000:+.1f}", f"{r['dx'] * 1000:+.1f}", f"{r['dy'] * 1000:+.1f}",
+            f"{r['dz'] * 1000:+.1f} ({r['dz_sd'] * 1000:.1f})", f"{r['roll']:+.3f}", f"{r['pitch']:+.3f}",
+        ]
+        for r in doc["rows"]
+    ]  # fmt: skip
+
+
+def markdown(doc: dict) -> str:
+    """docs/benchmarks.md's section: provenance and the bias of each preset and override."""
+    about = (
+        f"Frames 0:{doc['mapped']} mapped with ground-truth poses, then every third of the next {doc['tracked']} "
+        "scans tracked from its ground-truth pose against the field mapped so far: the mean correction is the "
+        "bias a SLAM run accumulates (0 for an unbiased field and tracker); the field at the last mapped scans' "
+        "own points is 0 where the zero level set passes through the measurements."
+    )
+    data = f"- data: {dataset_text(doc['data'])}"
+    return section("Tracking bias", about, doc, [data], markdown_table(COLUMNS, rows(doc), left=2))
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--root", type=Path, required=True)
@@ -83,18 +111,22 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--mapped", type=int, default=40)
     parser.add_argument("--tracked", type=int, default=30)
     parser.add_argument("--set", dest="sets", action="append", default=[], help="JSON config override")
+    parser.add_argument("--out", type=Path, default=ROOT / "eval" / "results" / "tracking.json")
     args = parser.parse_args(argv)
+    doc = {**header("tracking"), "data": dataset(args.root), "mapped": args.mapped, "tracked": args.tracked}
+    doc["rows"] = [
+        {"preset": preset, "override": text, **bias(args.root, preset, json.loads(text), args.mapped, args.tracked)}
+        for preset in args.presets
+        for text in ["{}", *args.sets]
+    ]
     table = Table(title=f"tracking from the true pose after {args.mapped} mapped frames ({args.root.name})")
-    for col in ("preset", "override", "field at own points mm", "dx mm", "dy mm", "dz mm (sd)", "roll °", "pitch °"):
+    for col in COLUMNS:
         table.add_column(col, justify="right")
-    for preset in args.presets:
-        for text in ["{}", *args.sets]:
-            b = bias(args.root, preset, json.loads(text), args.mapped, args.tracked)
-            table.add_row(
-                preset, text, f"{b['own'] * 1000:+.1f}", f"{b['dx'] * 1000:+.1f}", f"{b['dy'] * 1000:+.1f}",
-                f"{b['dz'] * 1000:+.1f} ({b['dz_sd'] * 1000:.1f})", f"{b['roll']:+.3f}", f"{b['pitch']:+.3f}",
-            )  # fmt: skip
+    for row in rows(doc):
+        table.add_row(*row)
     console.print(table)
+    write_json(args.out, doc)
+    console.print(f"wrote {args.out}", highlight=False)
 
 
 if __name__ == "__main__":

@@ -36,30 +36,14 @@ PLOTS = {
 }
 METHOD_NAMES = {"nfslam": "nfslam", "kiss-icp": "KISS-ICP", "icp": "ICP"}
 
+NOT_BENCHMARKS = {"render_report.py", "provenance.py"}  # eval/*.py that write no results file by design
+
 if str(EVAL) not in sys.path:  # the benchmark scripts, for their markdown() renderers
     sys.path.insert(0, str(EVAL))
 
+from provenance import machine_of, provenance_lines  # noqa: E402  (eval/ is on the path now)
 
 # -- provenance ---------------------------------------------------------------------------------------------
-
-
-def commit_of(doc: dict) -> str:
-    return (doc.get("git") or {}).get("commit") or doc.get("commit") or "?"
-
-
-def machine_of(doc: dict) -> str:
-    """'CPU only, 2 cores, 1 thread, torch 2.13.0+cpu' from either results-file layout."""
-    m = doc.get("machine") or {}
-    cores = m.get("cpu_cores", m.get("cores"))
-    device = str(m.get("device", "cpu"))
-    parts = ["CPU only" if device == "cpu" else device]
-    if cores is not None:
-        parts.append(f"{cores} cores" if device == "cpu" else f"{cores} CPU cores")
-    if m.get("threads") is not None:
-        parts.append(f"{m['threads']} thread" + ("s" if m["threads"] != 1 else ""))
-    if m.get("torch"):
-        parts.append(f"torch {m['torch']}")
-    return ", ".join(parts)
 
 
 def benchmark_command(doc: dict) -> str:
@@ -80,23 +64,15 @@ def benchmark_command(doc: dict) -> str:
     return shlex.join(out)
 
 
-def provenance(doc: dict, name: str) -> list[str]:
-    return [
-        f"- results file: `eval/results/{name}`",
-        f"- command: `{doc.get('command', '')}`",
-        f"- commit: `{commit_of(doc)}`, {doc.get('date', '?')}",
-        f"- machine: {machine_of(doc)}",
-    ]
-
-
 # -- sections of docs/benchmarks.md -------------------------------------------------------------------------
 
 
 def script_markdown(benchmark: str) -> Callable[[dict], str] | None:
-    """`markdown(doc)` of eval/bench_<benchmark>.py, if it has one."""
-    if not (EVAL / f"bench_{benchmark}.py").is_file():
+    """`markdown(doc)` of eval/bench_<benchmark>.py (or eval/<benchmark>.py), if it has one."""
+    module = next((m for m in (f"bench_{benchmark}", benchmark) if (EVAL / f"{m}.py").is_file()), None)
+    if module is None or f"{module}.py" in NOT_BENCHMARKS:
         return None
-    return getattr(importlib.import_module(f"bench_{benchmark}"), "markdown", None)
+    return getattr(importlib.import_module(module), "markdown", None)
 
 
 def adapted(text: str, name: str, doc: dict) -> list[str]:
@@ -122,7 +98,7 @@ def fps_section(doc: dict, name: str) -> list[str]:
         "SLAM (track + map) over the 25 real scans of KITTI 00 tiny (SemanticKITTI poses as reference), the "
         "variants alternating in one process so that they see the same machine state.",
         "",
-        *provenance(doc, name),
+        *provenance_lines(doc, name),
         "",
         "| variant | runs | fps (track + map), median | range | fps (wall, start-up included), median "
         "| ATE m | flagged |",
@@ -141,7 +117,7 @@ def fps_section(doc: dict, name: str) -> list[str]:
 
 def generic_section(doc: dict, name: str) -> list[str]:
     title = doc.get("benchmark", Path(name).stem)
-    return [f"## {title}", "", *provenance(doc, name), "", "(No renderer for this results file: read the JSON.)"]
+    return [f"## {title}", "", *provenance_lines(doc, name), "", "(No renderer for this results file: read the JSON.)"]
 
 
 def section(doc: dict, name: str, figures_dir: Path) -> list[str]:
@@ -179,7 +155,7 @@ def scripts_section(eval_dir: Path, benchmarks: set[str]) -> list[str]:
     scripts = [
         p
         for p in sorted(eval_dir.glob("*.py"))
-        if p.name != Path(__file__).name and p.stem.removeprefix("bench_") not in benchmarks
+        if p.name not in NOT_BENCHMARKS and p.stem.removeprefix("bench_") not in benchmarks
     ]
     if not scripts:
         return []

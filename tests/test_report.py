@@ -82,6 +82,70 @@ def write_results(folder: Path) -> None:
         (folder / f"{name}.json").write_text(json.dumps(doc))
 
 
+def provenance(benchmark: str, **figures) -> dict:
+    return {
+        "benchmark": benchmark, "git": {"commit": f"{benchmark}-commit"}, "date": "2030-01-04T00:00:00+00:00",
+        "machine": machine(threads=1), "command": f"python eval/{benchmark}.py", **figures,
+    }  # fmt: skip
+
+
+TOWN = {"root": "town", "simulated": {"preset": "town", "seed": 0, "frames": None, "trajectory": None}}
+EXACT = {"accuracy_cm": 3.21, "completeness_cm": 4.56, "chamfer_l1_cm": 3.885, "precision": 91.2, "recall": 85.4,
+         "fscore": 88.2, "area_m2": 12345.6}  # fmt: skip
+
+
+def write_more_results(folder: Path) -> None:
+    """Results files of the benchmarks beyond the headline's, as their scripts write them."""
+    stages = ("downsample", "sampling", "allocate", "replay", "lookup", "nn", "setup", "forward_backward",
+              "optimizer", "writeback")  # fmt: skip
+    ms = {**{s: 1.0 for s in stages}, "total": 250.0, "samples": 40000.0}
+    mapping = provenance("mapping", runs={
+        "speed": provenance("mapping", data={"root": "kitti00_tiny"}, threads=1, frames=12, warmup=4, repeat=3,
+                            presets={"paper": ms, "fast": {**ms, "total": 125.0}}),
+        "memory": provenance("mapping", data=TOWN, preset="fast", frames=400, growth=[
+            {"frames": 100, "path_m": 75.0, "finest_voxels": 12345, "field_mib": 10.0, "mapper_mib": 5.0,
+             "peak_rss_mib": 900.0, "ms_per_frame": 300.0}], voxels_per_level=[1, 2, 3], corners_per_level=[4, 5, 6],
+            field_mib=10.0, mapper_mib=5.0, replay_points=1000, peak_rss_mib=950.0, mean_map_ms=310.0, wall_s=99.0),
+        "quality": provenance("mapping", data=TOWN, sequence="town-00", preset="synthetic", frames="0:564",
+                              resolution_m=0.1, mean_map_ms=500.0, wall_s=300.0, run="run-x", rows=[
+            {"mesh": "full", "ground_truth": "gt_mesh", "triangles": 5000, "accuracy": 0.0312, "completeness": 0.05,
+             "chamfer_l1": 0.04, "chamfer_l2": 0.06, "precision": 90.0, "recall": 80.0, "fscore": 84.7}]),
+        "masks": provenance("mapping", data=TOWN, sequence="town-00", preset="synthetic", set="{}", frames="0:150",
+                            samples=1000, rows=[{"mask": "fine:1:surface", "level": -1, "grow": 1,
+                                                 "along": "surface", "plane_tolerance": 0.05, "plane_angle": 20.0,
+                                                 **EXACT}]),
+        "exact": provenance("mapping", gt="/tmp/town/sequences/00/gt_mesh.ply", samples=1000,
+                            rows=[{"mesh": "/tmp/results/run-x/mesh.ply", **EXACT}]),
+    })  # fmt: skip
+    semantics = provenance(
+        "semantics", data={"root": "kitti00_tiny"}, sequence="kitti-00", seq="00", preset="kitti", frames="0:10",
+        encoding="onehot", area_m2=1000.0, corners_per_level=[10, 20, 30],
+        geometry={"feature_dim": 3, "used_bytes": 8_000_000, "capacity_bytes": 9_000_000},
+        semantics=[{"feature_dim": 4, "used_bytes": 2_000_000, "capacity_bytes": 3_000_000}],
+    )  # fmt: skip
+    tracking = provenance("tracking", data=TOWN, mapped=40, tracked=30, rows=[
+        {"preset": "kitti", "override": "{}", "own": 0.0012, "dx": -0.0031, "dy": 0.0004, "dz": 0.0025, "dz_sd": 0.001,
+         "roll": 0.012, "pitch": -0.034}])  # fmt: skip
+    tracking_speed = provenance(
+        "tracking_speed", data={"root": "kitti00_tiny"}, preset="kitti", mapped=12, scans=8, rounds=3,
+        ms_per_scan={"random (as subsampled)": [120.0, 110.0, 115.0], "voxel-key (the tracker's)": [100.0, 98.0, 99.0]},
+        finest_voxels=54321, max_pose_difference_m=1.5e-7,
+    )  # fmt: skip
+    mesh_eval = provenance(
+        "mesh_eval", points=1000, seconds={"load_and_sample": 1.5, "crop_downsample_nn": 2.25, "total": 3.75},
+        accuracy_m=0.0301, completeness_m=0.0302, pred_points=900, gt_points=950,
+    )  # fmt: skip
+    mesh_misses = provenance(
+        "mesh_misses", data=TOWN, seq="00", run={"name": "run-x", "frames": [0, 564]}, threshold_m=0.1,
+        points=2_000_000, recall=85.04, mean_distance_cm=4.4,
+        rows=[{"group": "road", "points": 1_000_000, "recall": 95.5, "share_of_misses": 12.5}],
+    )  # fmt: skip
+    docs = {"mapping": mapping, "semantics": semantics, "tracking": tracking, "tracking_speed": tracking_speed,
+            "mesh_eval": mesh_eval, "mesh_misses": mesh_misses}  # fmt: skip
+    for name, doc in docs.items():
+        (folder / f"{name}.json").write_text(json.dumps(doc))
+
+
 def headline_rows(readme: str) -> list[str]:
     block = readme.split("<!-- figures:begin -->\n")[1].split("<!-- figures:end -->")[0]
     return [line for line in block.splitlines() if line.startswith("| ") and not line.startswith("| benchmark")]
@@ -112,6 +176,47 @@ def test_render_puts_the_results_numbers_in_the_headline_table(tmp_path):
         assert text in report
     assert "/tmp" not in report and str(tmp_path) not in report
     assert render_report.render(tmp_path / "results", README) == (readme, report)  # deterministic
+
+
+def test_every_benchmark_script_renders_its_results_file(tmp_path):
+    write_results(tmp_path / "results")
+    write_more_results(tmp_path / "results")
+    _, report = render_report.render(tmp_path / "results", README, ROOT / "eval")
+    assert "## Benchmarks without a results file" not in report  # every eval/ script has a results file here
+    assert "eval/provenance.py" not in report  # a helper, not a benchmark
+    sections = ("## Mapping", "### speed", "### memory", "### quality", "### masks", "### exact",
+                "## Semantic mapping's memory", "## Tracking bias", "## Tracking speed: point order",
+                "## eval-mesh speed", "## Where a mesh misses the observed ground truth")  # fmt: skip
+    for text in sections:
+        assert f"\n{text}\n" in report, text
+    assert "(No renderer for this results file" not in report
+    for benchmark in ("mapping", "semantics", "tracking", "tracking_speed", "mesh_eval", "mesh_misses"):
+        assert f"- results file: `eval/results/{benchmark}.json`" in report
+        assert f"- commit: `{benchmark}-commit`, 2030-01-04T00:00:00+00:00" in report
+    figures = (
+        "| total map ms | 250.0 | 125.0 |", "| fps | 4.00 | 8.00 |",  # mapping speed, one column per preset
+        "| 100 | 75 | 12,345 | 10.0 | 5.0 | 900 | 300 |", "| full | gt_mesh | 3.12 | 5.00 | 4.00 | 6.00 | 90.0 |",
+        "| -1 | 1 | surface 0.05, 20° | 3.21 | 4.56 | 3.88 | 91.2 | 85.4 | 88.2 | 12,346 |",
+        "| `run-x/mesh.ply` | 3.21 |", "`town` (nfslam simulate --preset town, seed 0)",
+        "| semantics onehot (F_sem=4) | 2,000 | 3,000 | 0.25× |", "| geometry (F=3, index arrays) | 8,000 | 9,000 |",
+        "| kitti | {} | +1.2 | -3.1 | +0.4 | +2.5 (1.0) | +0.012 | -0.034 |",
+        "| voxel-key (the tracker's) | 100.0 / 98.0 / 99.0 | 99.0 |", "| total | 3.75 |",
+        "exact recall@0.1 m 85.0 %", "| road | 1,000,000 | 95.5 | 12.5 |", "run: `run-x`, frames 0:564",
+    )  # fmt: skip
+    for text in figures:
+        assert text in report, text
+    assert "/tmp" not in report
+
+
+def test_scripts_without_results_file_are_listed(tmp_path):
+    write_results(tmp_path / "results")
+    _, report = render_report.render(tmp_path / "results", README, ROOT / "eval")
+    listed = report.split("## Benchmarks without a results file")[1]
+    for script in ("bench_mapping.py", "bench_semantics.py", "bench_tracking.py", "bench_tracking_speed.py",
+                   "bench_mesh_eval.py", "mesh_misses.py"):  # fmt: skip
+        assert f"### `eval/{script}`" in listed
+    for helper in ("provenance.py", "render_report.py", "bench_fps.py"):  # helpers, and a script with a file here
+        assert f"### `eval/{helper}`" not in listed
 
 
 def test_missing_results_files_leave_their_rows_out(tmp_path):
