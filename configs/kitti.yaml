@@ -5,6 +5,9 @@ field:
   resolution: 0.25          # m; the paper's finest level for street scenes
 mapping:
   iters: 30                 # fewer (the fast preset's 15) leave the young map too rough to track
+  # The first scan alone is the map the next ones are tracked against: fitted with 30 iterations it
+  # tilts the first steps by 0.1 deg in pitch, which stays in the whole trajectory (5x costs ~1 s once).
+  first_frame_iters: 150
   max_samples: 49152        # samples per frame at most: fewer cost accuracy, more cost time
   # Free-space and behind samples over the same range on both sides of the hit: where one side's band
   # holds more samples near the surface, the fit pulls the surface that way (a few cm off the points).

@@ -59,8 +59,9 @@ class TrackingOptions:
     fit_margin: float = 0.05
     # hypotheses: the last frame's motion repeated this many times (0: stopped; 3-6: dropped scans) ...
     search_scales: list[float] = field(default_factory=lambda: [0.0, 0.5, 1.0, 1.5, 2.0, 3.0, 4.0, 6.0])
-    # ... or, with no motion known yet, these forward moves (m; 3 m per frame is 108 km/h at 10 Hz) ...
-    search_forward: list[float] = field(default_factory=lambda: [0.0, 0.5, 1.0, 1.5, 2.0, 2.5, 3.0, 3.5, -0.5])
+    # ... or, with no motion known yet, these forward moves (m; 3 m per frame is 108 km/h at 10 Hz), 0.25 m
+    # apart: the search's cost falls to the true pose from about 0.25 m along the path in a one-scan map
+    search_forward: list[float] = field(default_factory=lambda: [x * 0.25 for x in range(-2, 15)])
     # ... each combined with these yaw offsets (degrees; a turn that began or ended since the last scan)
     search_yaws: list[float] = field(default_factory=lambda: [-9.0, -6.0, -3.0, 0.0, 3.0, 6.0, 9.0])
     # compass search from the best hypothesis: first steps along x, y (m), yaw, pitch, roll (degrees),
