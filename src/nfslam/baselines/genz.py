@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
+from nfslam.baselines.odometry import deskew_stamps
 from nfslam.baselines.settings import GenzIcpSettings
 
 
@@ -36,8 +37,7 @@ class GenzIcpOdometry:
         self._call(dataclasses.asdict(settings))
 
     def register(self, points: np.ndarray, timestamps: np.ndarray | None = None) -> np.ndarray:
-        deskew = self.settings.deskew == "on" or (self.settings.deskew == "auto" and timestamps is not None)
-        stamps = np.asarray(timestamps, dtype=np.float64) if deskew and timestamps is not None else np.array([])
+        stamps = deskew_stamps(self.settings.deskew, timestamps)
         return self._call((np.ascontiguousarray(points, dtype=np.float64), stamps))
 
     def close(self) -> None:

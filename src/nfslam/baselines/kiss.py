@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from nfslam.baselines.odometry import deskew_stamps
 from nfslam.baselines.settings import KissIcpSettings
 
 
@@ -32,7 +33,6 @@ class KissIcpOdometry:
         self._kiss = KissICP(config=config)
 
     def register(self, points: np.ndarray, timestamps: np.ndarray | None = None) -> np.ndarray:
-        deskew = self.settings.deskew == "on" or (self.settings.deskew == "auto" and timestamps is not None)
-        stamps = np.asarray(timestamps, dtype=np.float64) if deskew and timestamps is not None else np.array([])
+        stamps = deskew_stamps(self.settings.deskew, timestamps)
         self._kiss.register_frame(np.asarray(points, dtype=np.float64), stamps)
         return self._kiss.last_pose.copy()

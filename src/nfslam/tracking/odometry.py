@@ -154,7 +154,7 @@ class FieldOdometry:
         steps = _metres_and_radians(o.search_steps)
         min_steps = _metres_and_radians(o.search_min_steps)
         found = search_pose(
-            lambda poses: self.tracker.fit_costs(subset, poses, o.search_levels, o.search_kernel_scale),
+            lambda poses: self.tracker.fit_costs(subset, poses, o.search_levels, self.tracker.stage_scale(0)),
             hypotheses,
             steps,
             min_steps,

@@ -71,10 +71,9 @@ class TrackingOptions:
     search_rounds: int = 16
     search_points: int = 1500  # of the tracking points, this many (a fixed subset) score the search
     # levels (coarsest first) the search's cost uses: the coarsest alone falls smoothly towards the true
-    # pose over metres, where all levels' sharper minimum let a 3°-spaced grid settle 0.6 m off
+    # pose over metres, where all levels' sharper minimum let a 3°-spaced grid settle 0.6 m off. Its kernel
+    # is the first stage's (kernel_scale_coarse, `Tracker.stage_scale(0)`): that cost falls to the true pose
+    # from metres along the path, where the fine 0.1 m kernel's flattens 0.1-0.25 m from it in a well-fitted
+    # young map (a hypothesis that close scored as badly as no motion)
     search_levels: int = 1
-    # m; the robust kernel's scale in the search's cost: the coarse stage's (kernel_scale_coarse), whose cost
-    # falls to the true pose from metres along the path, where the fine 0.1 m kernel's already flattens
-    # 0.1-0.25 m from it in a well-fitted young map (a hypothesis that close scored as badly as no motion)
-    search_kernel_scale: float = 0.4
     seed: int = 0

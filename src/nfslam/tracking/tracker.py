@@ -151,7 +151,7 @@ class Tracker:
         keys, _ = voxel_keys(transform_points(pose, points), cell)
         return points[torch.argsort(keys)]
 
-    def _stage_scale(self, stage: int) -> float:
+    def stage_scale(self, stage: int) -> float:
         """Robust-kernel scale of schedule stage `stage`: from `kernel_scale_coarse` at the first stage down
         to `kernel_scale` at the last, geometrically (a wide basin first, outlier rejection at the end)."""
         o = self.options
@@ -210,7 +210,7 @@ class Tracker:
         iterations, degenerate = 0, False
         for stage, (levels, n) in enumerate(self.schedule):
             lam = o.damping
-            scale = self._stage_scale(stage)
+            scale = self.stage_scale(stage)
             cost, centre = self._robust_cost(points, pose, levels, scale)
             system, refusals = None, 0
             for _ in range(n):
@@ -302,7 +302,7 @@ class Tracker:
         pivot = base[:3, 3].clone()  # the twist turns about the sensor (see `about_point`)
         iterations = 0
         for stage, (levels, n) in enumerate(self.schedule):
-            scale = self._stage_scale(stage)
+            scale = self.stage_scale(stage)
             for _ in range(n):
                 iterations += 1
                 current = about_point(se3_exp(torch.cat((xt, xr))), pivot) @ base
