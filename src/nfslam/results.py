@@ -40,6 +40,7 @@ import yaml
 from nfslam.datasets import DATASETS, FRAMES_OPTION, Sequence, open_sequence
 from nfslam.datasets.base import recorded_rows
 from nfslam.errors import InputError
+from nfslam.interrupts import interrupts_deferred
 
 if TYPE_CHECKING:  # open3d is heavy to import; only write_mesh needs it
     import open3d
@@ -303,20 +304,22 @@ class RunWriter:
         if pose.shape != (4, 4) or not np.isfinite(pose).all():
             raise ValueError(f"frame {index}: pose must be a finite 4×4 matrix, got shape {pose.shape}")
         file_pose = self.sequence.to_gt_file_frame(pose[None])[0]
-        # Each line is formatted whole, then written with one call and flushed (line buffering).
-        buf = io.StringIO()
-        file_interface.write_kitti_poses_file(buf, PosePath3D(poses_se3=[file_pose]))
-        self._kitti.write(buf.getvalue())
-        buf = io.StringIO()
+        # Each line is formatted whole, then written with one call and flushed (line buffering); the three
+        # lines and the count are written together, a Ctrl-C or SIGTERM acting after them.
+        kitti = io.StringIO()
+        file_interface.write_kitti_poses_file(kitti, PosePath3D(poses_se3=[file_pose]))
+        tum = io.StringIO()
         stamp = np.array([float(self.sequence.times[index])])
-        file_interface.write_tum_trajectory_file(buf, PoseTrajectory3D(poses_se3=[file_pose], timestamps=stamp))
-        self._tum.write(buf.getvalue())
+        file_interface.write_tum_trajectory_file(tum, PoseTrajectory3D(poses_se3=[file_pose], timestamps=stamp))
         row = io.StringIO()
         csv.writer(row, lineterminator="\n").writerow(
             [index, f"{float(track_ms):.3f}", f"{float(map_ms):.3f}", int(points), flags, f"{float(map_mib):.3f}"]
         )
-        self._timings.write(row.getvalue())
-        self.count += 1
+        with interrupts_deferred():
+            self._kitti.write(kitti.getvalue())
+            self._tum.write(tum.getvalue())
+            self._timings.write(row.getvalue())
+            self.count += 1
 
     def write_mesh(self, mesh: open3d.geometry.TriangleMesh) -> Path:
         """Write `mesh.ply` atomically (`atomic_path`)."""
