@@ -15,7 +15,10 @@ mapping:
   behind_range: [0.1, 1.0]  # m behind the hit
 tracking:
   optimizer: gn
-  schedule: [2, 2, 12]
+  # Gauss–Newton iterations with the 1, 2 and 3 coarsest levels. A speed change the constant-velocity
+  # guess misses (0.55 m at 3 m per frame) needs up to 6 coarse steps of the 0.3 m trust region: after 2,
+  # the finer levels settled 0.26 m short. Where the guess is right the stage stops after 1-2 (below).
+  schedule: [6, 2, 12]
   # A Gauss–Newton stage ends once a step lowers the cost by less than 1.5 %: a third less tracking time
   # than the default 0.3 % at the same accuracy; 3 % tracks the simulated town less well.
   converged_gain: 0.015
