@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING
 
 from nfslam.datasets import Sequence
 from nfslam.errors import InputError
-from nfslam.evaluation.tables import EMPHASIS, Column
+from nfslam.evaluation.tables import Column, emphasise_best
 from nfslam.results import Run, run_dir_name
 
 if TYPE_CHECKING:
@@ -164,12 +164,5 @@ def compare_rows(
         fps = [results[(m, s)]["fps"] for s in sequences if (m, s) in results and results[(m, s)]["fps"]]
         row["fps"] = sum(fps) / len(fps) if fps else None  # type: ignore[arg-type]
         rows.append(row)
-    for c in columns[1:]:
-        present = [r[c.key] for r in rows if r[c.key] is not None]
-        if len(present) < 2:
-            continue
-        best = (max if c.key == "fps" else min)(present)
-        for r in rows:
-            if r[c.key] == best:
-                r.setdefault(EMPHASIS, set()).add(c.key)
+    emphasise_best(rows, [c.key for c in columns[1:]], higher={"fps"})
     return rows, columns

@@ -65,19 +65,54 @@ class GenzIcpSettings:
 
 
 @dataclass
+class TsdfSettings:
+    """TSDF fusion with Open3D's VoxelBlockGrid, the mapping table's classical baseline: each scan is
+    triangulated in its own azimuth/elevation grid and rendered into `faces` virtual pinhole depth images
+    around the sensor, which Open3D integrates (it integrates depth images, not points)."""
+
+    voxel_size: float = 0.1  # m
+    truncation: float = 0.8  # m; LiDAR sees the ground at grazing angles, where distance along a ray is many
+    # times the distance to the surface: a band of a few voxels leaves no voxel behind distant ground
+    block_resolution: int = 8  # voxels along a block's edge (Open3D allocates whole blocks)
+    min_range: float = 1.5  # m, as nfslam's preprocess: the ego vehicle's returns
+    max_range: float = 80.0  # m; also the depth images' far limit
+    faces: int = 6  # virtual cameras around the sensor, each 360/faces degrees wide
+    pixel_deg: float = 0.2  # angle of one pixel at a face's centre
+    min_elevation_deg: float = -30.0  # the faces cover elevations from this ...
+    max_elevation_deg: float = 25.0  # ... to this (returns outside are not integrated)
+    max_edge: float = 4.0  # m; longer triangles of the scan's surface (depth jumps) are not rendered
+    weight_threshold: float = 1.0  # observations a voxel needs to take part in the mesh
+    max_num_threads: int = 0  # Open3D's ray caster; 0: all cores
+
+    def __post_init__(self) -> None:
+        if self.voxel_size <= 0 or self.truncation < self.voxel_size:
+            raise ValueError("voxel_size must be > 0 and truncation at least one voxel")
+        if self.faces < 3 or not 0 < self.pixel_deg < 10:
+            raise ValueError("faces must be >= 3 and pixel_deg in (0, 10)")
+        if not -90 < self.min_elevation_deg < self.max_elevation_deg < 90:
+            raise ValueError("need -90 < min_elevation_deg < max_elevation_deg < 90")
+        if not 0 <= self.min_range < self.max_range or self.max_edge <= 0 or self.block_resolution < 1:
+            raise ValueError("need 0 <= min_range < max_range, max_edge > 0 and block_resolution >= 1")
+
+
+@dataclass
 class BaselineSettings:
     icp: IcpSettings = field(default_factory=IcpSettings)
     kiss_icp: KissIcpSettings = field(default_factory=KissIcpSettings)
     genz_icp: GenzIcpSettings = field(default_factory=GenzIcpSettings)
+    tsdf: TsdfSettings = field(default_factory=TsdfSettings)
 
-    def of(self, method: str) -> IcpSettings | KissIcpSettings | GenzIcpSettings:
-        """The settings of baseline `method` ("icp", "kiss-icp", "genz-icp"): what its run.yaml records."""
+    def of(self, method: str) -> IcpSettings | KissIcpSettings | GenzIcpSettings | TsdfSettings:
+        """The settings of baseline `method` ("icp", "kiss-icp", "genz-icp", "tsdf"): what its run.yaml
+        records."""
         if method == "icp":
             return self.icp
         if method == "kiss-icp":
             return self.kiss_icp
         if method == "genz-icp":
             return self.genz_icp
+        if method == "tsdf":
+            return self.tsdf
         raise KeyError(f"no settings for baseline '{method}'")
 
 

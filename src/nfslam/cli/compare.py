@@ -23,17 +23,25 @@ from nfslam.cli.options import (
     CsvOpt,
     DatasetOpt,
     FramesOpt,
+    GtMapOpt,
     GtPosesOpt,
+    MappingOpt,
     MarkdownOpt,
     PoseSourceOpt,
     RerunOpt,
     RootOpt,
+    SampleDensityOpt,
+    SchedulerOpt,
     VerticalCorrectionOpt,
+    WorkersOpt,
     table_style,
 )
-from nfslam.comparison import METHODS, comparison_table, run_or_reuse
-from nfslam.datasets.selection import LoaderOptions, open_with, select_frames
+from nfslam.comparison import METHODS, Selection, comparison_table, run_or_reuse
+from nfslam.datasets.selection import LoaderOptions, frames_label, open_with, select_frames
 from nfslam.errors import InputError
+from nfslam.evaluation.mesh_metrics import MeshEvalOptions
+from nfslam.mapping_table import MappingRequest, check_mapping_input, mapping_runs, mapping_table
+from nfslam.sweep import Cluster, run_on_dask, sweep_tasks
 
 
 @app.command("compare")
@@ -53,27 +61,90 @@ def compare(
     vertical_correction: VerticalCorrectionOpt = None,
     gt_poses: GtPosesOpt = None,
     calib: CalibOpt = None,
+    mapping: MappingOpt = False,
+    gt_map: GtMapOpt = None,
+    sample_density: SampleDensityOpt = 10_000.0,
+    workers: WorkersOpt = 0,
+    scheduler: SchedulerOpt = None,
 ) -> None:
-    """Run KISS-ICP, ICP, GenZ-ICP (and nfslam) on sequences and compare their ATE in one table (the paper's Table I).
+    """Run KISS-ICP, ICP, GenZ-ICP (and nfslam) on sequences and compare their ATE in one table (the paper's Table I);
+    with --mapping, the mapping table (Table II) on one sequence.
 
     An existing nfslam run is reused only if it was made with the preset asked for now (`--config`, or the
     dataset's default), so that the table never shows one preset's figures under another's name."""
     from nfslam.evaluation.tables import render
 
     style = table_style(markdown, csv)
-    methods = _methods(baselines)
     loader = LoaderOptions(pose_source, vertical_correction, gt_poses, calib)
     opened = [open_with(dataset, root, s, loader) for s in _sequence_ids(seq)]
     selections = [select_frames(sequence, frames) for sequence in opened]  # a:b:step: strided views
-    with _progress() as start:
-        compared = run_or_reuse(selections, methods, output, rerun, baseline_config, config, start)
+    if mapping:
+        request = MappingRequest(output, rerun, baseline_config, config)
+        _compare_mapping(selections, request, MeshEvalOptions(sample_density=sample_density), gt_map, style)
+        return
+    methods = _methods(baselines)
+    cluster = _cluster(workers, scheduler)
+    if cluster.enabled:
+        tasks = sweep_tasks(selections, methods, output, rerun, baseline_config, config)
+        with _progress() as start:
+            compared = run_on_dask(tasks, cluster, _sweep_progress(start, len(tasks)))
+    else:
+        with _progress() as start:
+            compared = run_or_reuse(selections, methods, output, rerun, baseline_config, config, start)
     rows, columns = comparison_table(compared, methods, [sequence for sequence, _ in selections])
     render(rows, columns, style, console, title="ATE after SE(3) alignment")
-    if compared.ran:
-        err_console.print(f"ran: {', '.join(compared.ran)}")
-    if compared.reused:
-        err_console.print(f"reused existing runs (--rerun to redo): {', '.join(compared.reused)}")
-    for label, why in compared.failed.items():
+    _report(compared.ran, compared.reused, compared.failed)
+
+
+def _compare_mapping(
+    selections: list[Selection], request: MappingRequest, options: MeshEvalOptions, gt_map: Path | None, style: str
+) -> None:
+    """--mapping: the four rows' runs on the one selected sequence (made or reused), their meshes evaluated,
+    printed as the paper's Table II; every input is checked before the first run starts."""
+    from nfslam.evaluation.tables import render
+
+    if len(selections) != 1:
+        raise InputError(None, f"--mapping compares on one sequence, {len(selections)} were given (--seq)")
+    sequence, span = selections[0]
+    check_mapping_input(sequence, gt_map)
+    options.check()
+    with _progress() as start:
+        made = mapping_runs((sequence, span), request, start)
+    rows, columns = mapping_table(made, sequence, options, gt_map, note=_note)
+    render(rows, columns, style, console, title=f"Mapping quality on {sequence.name} ({frames_label(sequence, span)})")
+    _report(made.ran, made.reused, made.failed)
+
+
+def _cluster(workers: int, scheduler: str | None) -> Cluster:
+    """--workers / --scheduler as where the runs go; both at once is an input error."""
+    if workers and scheduler:
+        raise InputError(None, "--workers starts a local cluster and --scheduler uses an existing one: give one")
+    return Cluster(workers=workers, scheduler=scheduler)
+
+
+def _sweep_progress(start: Callable[[str, int], Callable[[int], None]], total: int) -> Callable[[str, str], None]:
+    """One bar for the whole sweep, advanced as each task finishes; a failed task is named as it fails."""
+    advance = start(f"{total} runs on Dask", total)
+
+    def done(label: str, outcome: str) -> None:
+        if outcome == "failed":
+            err_console.print(f"[yellow]failed[/] {label}")
+        advance(0)
+
+    return done
+
+
+def _note(text: str) -> None:
+    err_console.print(f"[dim]note:[/] {text}", highlight=False, soft_wrap=True)
+
+
+def _report(ran: list[str], reused: list[str], failed: dict[str, str]) -> None:
+    """What was run, what was reused and what could not run, on stderr."""
+    if ran:
+        err_console.print(f"ran: {', '.join(ran)}")
+    if reused:
+        err_console.print(f"reused existing runs (--rerun to redo): {', '.join(reused)}")
+    for label, why in failed.items():
         err_console.print(f"[yellow]could not run[/] {label}: {why}")
 
 

@@ -169,6 +169,40 @@ RerunOpt = Annotated[bool, typer.Option("--rerun", help="Run methods again even 
 BaselineConfigOpt = Annotated[
     Path | None, typer.Option("--baseline-config", help="Baseline parameters (default configs/baselines.yaml).")
 ]
+WorkersOpt = Annotated[
+    int,
+    typer.Option(
+        "--workers",
+        min=0,
+        help="Run the methods as tasks on a local Dask cluster of N processes, the cores divided among them "
+        "(0: one after another in this process).",
+    ),
+]
+SchedulerOpt = Annotated[
+    str | None,
+    typer.Option(
+        "--scheduler",
+        help="Submit the runs to the Dask scheduler at this address (e.g. tcp://host:8786); its workers must "
+        "see the same paths (shared filesystem).",
+    ),
+]
+MappingOpt = Annotated[
+    bool,
+    typer.Option(
+        "--mapping",
+        help="The mapping table (the paper's Table II) on one sequence instead: nfslam with its own and with "
+        "ground-truth poses, TSDF fusion at ground-truth and KISS-ICP poses; meshes evaluated as eval-mesh does "
+        "(--baselines is not used).",
+    ),
+]
+GtMapOpt = Annotated[
+    Path | None,
+    typer.Option(
+        "--gt-map",
+        help="With --mapping: the ground-truth mesh or point cloud to evaluate against (default: the dataset's "
+        "map, e.g. the simulator's gt_mesh.ply), in the LiDAR frame of the sequence's first scan.",
+    ),
+]
 
 # -- nfslam eval-ate and eval-mesh -----------------------------------------------------------------------
 SaveOpt = Annotated[

@@ -111,6 +111,20 @@ def render(rows: list[dict], columns: list[Column], style: str, console: Any, ti
         raise ValueError(f"unknown table style '{style}' (use one of {', '.join(STYLES)})")
 
 
+def emphasise_best(rows: list[dict], keys: Iterable[str], higher: Iterable[str] = ()) -> None:
+    """Mark the best value of each column in `keys` (the lowest; the highest for those in `higher`) for
+    bold printing, ties alike, as papers print them; a column with fewer than two values stays plain."""
+    larger = set(higher)
+    for key in keys:
+        present = [r[key] for r in rows if r.get(key) is not None]
+        if len(present) < 2:
+            continue
+        best = (max if key in larger else min)(present)
+        for r in rows:
+            if r.get(key) == best:
+                r.setdefault(EMPHASIS, set()).add(key)
+
+
 # -- the two tables nfslam prints ------------------------------------------------------------------------------
 
 ATE_COLUMNS = [
