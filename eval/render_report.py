@@ -277,8 +277,21 @@ def rows_sequences(docs: dict[str, dict]) -> list[tuple[str, str, str, str]]:
     return rows
 
 
+def rows_mapping_table(docs: dict[str, dict]) -> list[tuple[str, str, str, str]]:
+    doc = docs.get("mapping_table")
+    if doc is None:
+        return []
+    data = doc.get("dataset", {})
+    sim = data.get("simulated") or {}
+    where = f"simulated `{sim['preset']}` preset" if sim.get("preset") else f"`{data.get('root', '?')}`"
+    frames = doc.get("frames") or "all"
+    what = f"mapping table (`compare --mapping`, the paper's Table II) on the {where}, frames {frames}"
+    parts = [f"{r['method']} {r['cl1_cm']:.1f} cm / {r['fscore_percent']:.1f} %" for r in doc["rows"] if r["cl1_cm"]]
+    return [(what, "C-L1 / F-score: " + ", ".join(parts), machine_of(doc), f"`{doc.get('command', '')}`")]
+
+
 def headline(docs: dict[str, dict]) -> list[str]:
-    rows = rows_kitti_tiny(docs) + rows_motion(docs) + rows_sequences(docs)
+    rows = rows_kitti_tiny(docs) + rows_motion(docs) + rows_sequences(docs) + rows_mapping_table(docs)
     lines = ["| benchmark | figures | measured on | command |", "|---|---|---|---|"]
     lines += ["| " + " | ".join(cell.replace("|", "\\|") for cell in row) + " |" for row in rows]
     if not rows:

@@ -140,8 +140,15 @@ def write_more_results(folder: Path) -> None:
         points=2_000_000, recall=85.04, mean_distance_cm=4.4,
         rows=[{"group": "road", "points": 1_000_000, "recall": 95.5, "share_of_misses": 12.5}],
     )  # fmt: skip
+    mapping_table = provenance(
+        "mapping_table", dataset={"root": "sim_tiny", "simulated": {"preset": "tiny", "seed": 0}}, frames=None,
+        rows=[{"method": "nfslam", "acc_cm": 3.5, "comp_cm": 9.26, "cl1_cm": 6.38, "cl2_cm": 10.49,
+               "fscore_percent": 80.54, "time_s": 211.0, "memory_mib": 219.3},
+              {"method": "TSDF (GT)", "acc_cm": None, "comp_cm": None, "cl1_cm": None, "cl2_cm": None,
+               "fscore_percent": None, "time_s": 44.6, "memory_mib": 62.7}],
+    )  # fmt: skip
     docs = {"mapping": mapping, "semantics": semantics, "tracking": tracking, "tracking_speed": tracking_speed,
-            "mesh_eval": mesh_eval, "mesh_misses": mesh_misses}  # fmt: skip
+            "mesh_eval": mesh_eval, "mesh_misses": mesh_misses, "mapping_table": mapping_table}  # fmt: skip
     for name, doc in docs.items():
         (folder / f"{name}.json").write_text(json.dumps(doc))
 
@@ -186,11 +193,13 @@ def test_every_benchmark_script_renders_its_results_file(tmp_path):
     assert "eval/provenance.py" not in report  # a helper, not a benchmark
     sections = ("## Mapping", "### speed", "### memory", "### quality", "### masks", "### exact",
                 "## Semantic mapping's memory", "## Tracking bias", "## Tracking speed: point order",
-                "## eval-mesh speed", "## Where a mesh misses the observed ground truth")  # fmt: skip
+                "## eval-mesh speed", "## Where a mesh misses the observed ground truth",
+                "## Mapping table")  # fmt: skip
     for text in sections:
         assert f"\n{text}\n" in report, text
     assert "(No renderer for this results file" not in report
-    for benchmark in ("mapping", "semantics", "tracking", "tracking_speed", "mesh_eval", "mesh_misses"):
+    benchmarks = ("mapping", "semantics", "tracking", "tracking_speed", "mesh_eval", "mesh_misses", "mapping_table")
+    for benchmark in benchmarks:
         assert f"- results file: `eval/results/{benchmark}.json`" in report
         assert f"- commit: `{benchmark}-commit`, 2030-01-04T00:00:00+00:00" in report
     figures = (
@@ -202,6 +211,9 @@ def test_every_benchmark_script_renders_its_results_file(tmp_path):
         "| kitti | {} | +1.2 | -3.1 | +0.4 | +2.5 (1.0) | +0.012 | -0.034 |",
         "| voxel-key (the tracker's) | 100.0 / 98.0 / 99.0 | 99.0 |", "| total | 3.75 |",
         "exact recall@0.1 m 85.0 %", "| road | 1,000,000 | 95.5 | 12.5 |", "run: `run-x`, frames 0:564",
+        "| nfslam | 3.50 | 9.26 | 6.38 | 10.49 | 80.54 | 211.0 | 219.3 |",
+        "| TSDF (GT) | – | – | – | – | – | 44.6 | 62.7 |",
+        "on the simulated `tiny` preset, frames all | C-L1 / F-score: nfslam 6.4 cm / 80.5 % |",  # headline row
     )  # fmt: skip
     for text in figures:
         assert text in report, text

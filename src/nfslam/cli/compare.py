@@ -78,12 +78,14 @@ def compare(
     loader = LoaderOptions(pose_source, vertical_correction, gt_poses, calib)
     opened = [open_with(dataset, root, s, loader) for s in _sequence_ids(seq)]
     selections = [select_frames(sequence, frames) for sequence in opened]  # a:b:step: strided views
+    cluster = _cluster(workers, scheduler)
     if mapping:
+        if cluster.enabled:
+            raise InputError(None, "--mapping runs its four rows in this process: leave out --workers/--scheduler")
         request = MappingRequest(output, rerun, baseline_config, config)
         _compare_mapping(selections, request, MeshEvalOptions(sample_density=sample_density), gt_map, style)
         return
     methods = _methods(baselines)
-    cluster = _cluster(workers, scheduler)
     if cluster.enabled:
         tasks = sweep_tasks(selections, methods, output, rerun, baseline_config, config)
         with _progress() as start:
