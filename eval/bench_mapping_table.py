@@ -82,7 +82,7 @@ def main(argv: list[str] | None = None) -> None:
                 "wall_s": time.perf_counter() - t0})  # fmt: skip
     console = Console()
     for line in markdown_table(COLUMNS, [cells(r) for r in rows]):
-        console.print(line, highlight=False)
+        console.print(line, highlight=False, markup=False)
     write_json(args.out, doc)
     console.print(f"wrote {args.out}", highlight=False)
 
