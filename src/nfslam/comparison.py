@@ -7,6 +7,7 @@ bold, as in the paper's Table I. It prints through `evaluation.tables`, as `eval
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -35,6 +36,10 @@ class CompareRuns:
     failed: dict[str, str] = field(default_factory=dict)  # label: why it could not run
 
 
+class MethodUnavailable(ValueError):
+    """A method that cannot run here (an unknown name); the message says why."""
+
+
 def run_or_reuse(
     selections: list[Selection],
     methods: list[str],
@@ -44,11 +49,9 @@ def run_or_reuse(
     config: str | None = None,
     start: Callable[[str, int], Callable[[int], None]] | None = None,
 ) -> CompareRuns:
-    """Each method's run on each selection in `output`: reused when finished on the same frames (nfslam:
-    with the preset `config` or the dataset's default), else run; `start(label, frames)` gives the
+    """Each method's run on each selection in `output`, through `run_one`; `start(label, frames)` gives the
     per-frame callback of each run started (a progress bar's task)."""
-    from nfslam.results import to_plain
-    from nfslam.runconfig import config_dict, load_run_config
+    from nfslam.runconfig import load_run_config
     from nfslam.runner import default_preset
 
     out = CompareRuns()
@@ -57,20 +60,41 @@ def run_or_reuse(
         for method in methods:
             run_dir = output / run_dir_name(sequence, method)
             label = f"{method} on {sequence.name}"
-            wanted = to_plain(config_dict(slam_config)) if method == "nfslam" and slam_config else None
-            if not rerun and is_complete(run_dir, sequence, span, wanted):
-                out.reused.append(label)
-                out.runs[(method, sequence.name)] = Run.load(run_dir)
+            begin = functools.partial(start, label, span[1] - span[0]) if start is not None else None
+            try:
+                outcome = run_one(method, sequence, span, run_dir, rerun, baseline_config, slam_config, begin)
+            except MethodUnavailable as why:
+                out.failed[label] = str(why)
                 continue
-            runner = method_runner(method, baseline_config, slam_config)
-            if isinstance(runner, str):
-                out.failed[label] = runner
-                continue
-            on_frame = start(label, span[1] - span[0]) if start is not None else lambda _i: None
-            runner(sequence, run_dir, span, on_frame)
-            out.ran.append(label)
+            (out.reused if outcome == "reused" else out.ran).append(label)
             out.runs[(method, sequence.name)] = Run.load(run_dir)
     return out
+
+
+def run_one(
+    method: str,
+    sequence: Sequence,
+    span: tuple[int, int],
+    run_dir: Path,
+    rerun: bool = False,
+    baseline_config: Path | None = None,
+    slam_config: RunConfig | None = None,
+    start: Callable[[], Callable[[int], None]] | None = None,
+) -> str:
+    """One method's run in `run_dir`: "reused" when a finished run of the same frames is there (nfslam: made
+    with `slam_config`), else "ran" once it is made (`start()` gives its per-frame callback). The one body
+    of the serial loop and of a Dask task (`sweep.execute`); MethodUnavailable for a method that cannot run."""
+    from nfslam.results import to_plain
+    from nfslam.runconfig import config_dict
+
+    wanted = to_plain(config_dict(slam_config)) if method == "nfslam" and slam_config else None
+    if not rerun and is_complete(run_dir, sequence, span, wanted):
+        return "reused"
+    runner = method_runner(method, baseline_config, slam_config)
+    if isinstance(runner, str):
+        raise MethodUnavailable(runner)
+    runner(sequence, run_dir, span, start() if start is not None else lambda _i: None)
+    return "ran"
 
 
 def is_complete(run_dir: Path, sequence: Sequence, span: tuple[int, int], config: dict | None = None) -> bool:

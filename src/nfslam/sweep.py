@@ -2,7 +2,7 @@
 (`--workers N`) or on an existing cluster (`--scheduler ADDRESS`, run directories on a shared filesystem).
 
 Dask's distributed scheduler runs the same code on one machine or many, so there is no process pool of our
-own. Each task does what the serial loop of `comparison.run_or_reuse` does for one run: it skips a run that
+own. Each task runs the serial loop's body for one run (`comparison.run_one`): it skips a run that
 is already complete (same frames, same configuration), else writes the run directory exactly as a serial
 run does. A task that raises is reported with its reason and the others finish; the table is then built
 from the run directories, as the serial one is.
@@ -17,7 +17,7 @@ from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
-from nfslam.comparison import CompareRuns, Selection, is_complete, method_runner
+from nfslam.comparison import CompareRuns, Selection, run_one
 from nfslam.datasets import Sequence
 from nfslam.results import Run, run_dir_name
 
@@ -53,26 +53,18 @@ class RunTask:
 
 
 def execute(task: RunTask) -> str:
-    """Run (or reuse) one task's run directory inside a worker; "ran" or "reused". Raises what the run
-    raises, so the client sees which task failed and why."""
+    """Run (or reuse) one task's run directory inside a worker (`comparison.run_one`, as the serial loop
+    does); "ran" or "reused". Raises what the run raises, so the client sees which task failed and why."""
     import torch
 
-    from nfslam.results import to_plain
-    from nfslam.runconfig import config_dict, load_run_config
+    from nfslam.runconfig import load_run_config
     from nfslam.runner import default_preset
 
     torch.set_num_threads(task.threads or _worker_threads())
     slam_config = None
     if task.method == "nfslam":
         slam_config = load_run_config(task.config or default_preset(task.sequence))
-    wanted = to_plain(config_dict(slam_config)) if slam_config else None
-    if not task.rerun and is_complete(task.run_dir, task.sequence, task.span, wanted):
-        return "reused"
-    runner = method_runner(task.method, task.baseline_config, slam_config)
-    if isinstance(runner, str):
-        raise ValueError(runner)
-    runner(task.sequence, task.run_dir, task.span, lambda _i: None)
-    return "ran"
+    return run_one(task.method, task.sequence, task.span, task.run_dir, task.rerun, task.baseline_config, slam_config)
 
 
 def _worker_threads() -> int:
