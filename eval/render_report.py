@@ -290,8 +290,26 @@ def rows_mapping_table(docs: dict[str, dict]) -> list[tuple[str, str, str, str]]
     return [(what, "C-L1 / F-score: " + ", ".join(parts), machine_of(doc), f"`{doc.get('command', '')}`")]
 
 
+def rows_profile(docs: dict[str, dict]) -> list[tuple[str, str, str, str]]:
+    doc = docs.get("profile")
+    if doc is None:
+        return []
+    parts = []
+    for name, fig in doc["sequences"].items():
+        track = sum(ms for k, ms in fig["stage_ms"].items() if k.startswith("track_"))
+        mapping = sum(ms for k, ms in fig["stage_ms"].items() if k.startswith("map_"))
+        parts.append(
+            f"{name} ({fig['frames']} frames): {fig['frame_ms']:.0f} ms per frame, {fig['fps']:.2f} fps "
+            f"({fig['wall_fps']:.2f} with start-up; track {track:.0f} ms, map {mapping:.0f} ms)"
+        )
+    gpu = " GPU (`--device cuda`): unmeasured." if doc.get("machine", {}).get("device") == "cpu" else ""
+    what = f"whole-loop profile, `{doc['preset']}` preset (`nfslam run`'s loop, CPU)"
+    return [(what, "; ".join(parts) + "." + gpu, machine_of(doc), f"`{doc.get('command', '')}`")]
+
+
 def headline(docs: dict[str, dict]) -> list[str]:
-    rows = rows_kitti_tiny(docs) + rows_motion(docs) + rows_sequences(docs) + rows_mapping_table(docs)
+    rows = rows_kitti_tiny(docs) + rows_profile(docs) + rows_motion(docs) + rows_sequences(docs)
+    rows += rows_mapping_table(docs)
     lines = ["| benchmark | figures | measured on | command |", "|---|---|---|---|"]
     lines += ["| " + " | ".join(cell.replace("|", "\\|") for cell in row) + " |" for row in rows]
     if not rows:

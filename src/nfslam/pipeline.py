@@ -26,6 +26,7 @@ from nfslam.geometry.crop import range_mask
 from nfslam.geometry.deskew import deskew, sweep_motion
 from nfslam.mapping import Mapper, MapStats
 from nfslam.runconfig import RunConfig
+from nfslam.stageclock import StageClock
 
 
 @dataclasses.dataclass
@@ -34,6 +35,12 @@ class FrameResult(FrameRecord):
     field's and the mapper's memory) and the mapper's report, which benchmarks read."""
 
     stats: MapStats = dataclasses.field(kw_only=True)
+    # ms per stage: load, preprocess, deskew, track_* (the odometry's) and map_* (the mapper's)
+    stage_ms: dict[str, float] = dataclasses.field(default_factory=dict, kw_only=True)
+
+
+def _prefixed(prefix: str, stages: dict[str, float]) -> dict[str, float]:
+    return {f"{prefix}_{name}": ms for name, ms in stages.items()}
 
 
 def resolve_device(name: str) -> torch.device:
@@ -180,20 +187,28 @@ class Pipeline:
         return deskew(points, sweep, motion, self.config.preprocess.deskew_reference)
 
     def step(self, index: int) -> FrameResult:
+        clock = StageClock(self.device, sync=True)
         frame = self.sequence[index]
+        clock.lap("load")
         raw = self.preprocess(frame.points, frame.path)
         sweep = self.sweep_times(frame)
         labels = self.labels_of(frame)
+        clock.lap("preprocess")
         t0 = time.perf_counter()
         tracked = self.deskewed(raw, sweep, index)
+        clock.lap("deskew")
         pose, flags = self.track(index, tracked, frame.time)
+        track_ms = self.odometry.stage_ms if self.odometry is not None else {}
+        clock.restart()
         # SLAM deskews again with the motion just estimated; given poses already gave the final motion
         points = tracked if self.odometry is None else self.deskewed(raw, sweep, index)
+        clock.lap("deskew")
         t1 = time.perf_counter()
         stats = self.map(points, pose, labels)
         if self.device.type == "cuda":
             torch.cuda.synchronize(self.device)
         t2 = time.perf_counter()
+        stages = {**clock.ms, **_prefixed("track", track_ms), **_prefixed("map", stats.stage_ms)}
         return FrameResult(
             index=index,
             pose=pose,
@@ -203,6 +218,7 @@ class Pipeline:
             flags=flags,
             stats=stats,
             map_mib=self.map_memory_mib(),
+            stage_ms=stages,
         )
 
     def map_memory_mib(self) -> float:

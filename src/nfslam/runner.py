@@ -28,6 +28,7 @@ class RunOutcome:
     wall_s: float = 0.0
     step_ms: list[float] = field(default_factory=list)
     flagged: int = 0
+    checkpoint_ms: float = 0.0  # writing checkpoints, all of them
     mesh_path: Path | None = None
     labels_path: Path | None = None  # mesh_labels.npy (semantics on)
     triangles: int = 0
@@ -78,7 +79,9 @@ def run_pipeline(
             on_frame(result)
         done = result.index + 1
         if checkpoint_every > 0 and (done - start) % checkpoint_every == 0 and done < stop:
+            t = time.perf_counter()
             save_checkpoint(run_dir / CHECKPOINT, pipeline.checkpoint_state(done))
+            outcome.checkpoint_ms += (time.perf_counter() - t) * 1000.0
 
     def finish() -> None:
         if mesh:

@@ -29,8 +29,6 @@ worth protecting against a newer observation of the same place).
 
 from __future__ import annotations
 
-import time
-from collections import defaultdict
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -51,6 +49,7 @@ from nfslam.mapping.sampler import (
 )
 from nfslam.runconfig import MappingOptions, SemanticOptions
 from nfslam.semantics.training import IGNORE, sample_labels, semantic_loss, voxel_mode_labels
+from nfslam.stageclock import StageClock
 
 
 @dataclass
@@ -70,23 +69,6 @@ class MapStats:
     @property
     def total_ms(self) -> float:
         return float(sum(self.stage_ms.values()))
-
-
-class _StageClock:
-    """Milliseconds per named stage; synchronises CUDA when asked so that the numbers are honest."""
-
-    def __init__(self, device: torch.device, sync: bool) -> None:
-        self.sync = sync and device.type == "cuda"
-        self.device = device
-        self.ms: dict[str, float] = defaultdict(float)
-        self._t = time.perf_counter()
-
-    def lap(self, stage: str) -> None:
-        if self.sync:
-            torch.cuda.synchronize(self.device)  # the run's device, not the current one (cuda:1 runs)
-        now = time.perf_counter()
-        self.ms[stage] += (now - self._t) * 1000.0
-        self._t = now
 
 
 @dataclass
@@ -164,7 +146,7 @@ class Mapper:
         T_world_lidar); with semantics on, `labels` (N,) are the points' training classes (0..19).
         Returns sizes, the final loss and ms per stage."""
         opt = self.options
-        clock = _StageClock(self.device, self.profile)
+        clock = StageClock(self.device, self.profile)
         stats = MapStats()
         scan_t = torch.as_tensor(np.asarray(scan, dtype=np.float32), device=self.device)
         pose_t = torch.as_tensor(np.asarray(pose, dtype=np.float64), device=self.device)
@@ -345,7 +327,7 @@ class Mapper:
         self,
         levels: list[_LevelData],
         target: torch.Tensor,
-        clock: _StageClock,
+        clock: StageClock,
         semantic: tuple[list[_LevelData], torch.Tensor] | None = None,
     ) -> tuple[float, float]:
         """`iters` Adam steps on the frame-local rows (and, with `semantic` = (its labelled samples' level

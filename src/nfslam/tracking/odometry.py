@@ -17,6 +17,7 @@ import torch
 from nfslam.geometry.deskew import sweep_motion
 from nfslam.geometry.transforms import se3_exp, se3_log
 from nfslam.geometry.voxel import voxel_downsample
+from nfslam.stageclock import StageClock
 from nfslam.tracking.options import TrackingOptions
 from nfslam.tracking.search import motion_hypotheses, search_pose
 from nfslam.tracking.tracker import SignedDistanceField, Tracker, TrackResult
@@ -81,6 +82,11 @@ class FieldOdometry:
         self.times: list[float] = []
         self.fits: list[float] = []  # fit cost of each tracked frame's scan at its pose
         self.device = field.device
+        self.stage_ms: dict[str, float] = {}  # the last `estimate`'s milliseconds per stage
+
+    def _lap(self, stage: str) -> None:
+        if self.tracker.clock is not None:
+            self.tracker.clock.lap(stage)
 
     def tracking_points(self, points: np.ndarray, index: int) -> torch.Tensor:
         """The scan down-sampled for tracking, at most `max_points` of it (a subset fixed by the frame index,
@@ -103,11 +109,20 @@ class FieldOdometry:
         self, points: np.ndarray, index: int, time: float | None = None
     ) -> tuple[np.ndarray, TrackResult | None]:
         """The pose of the next scan (and the tracker's report; None for the first scan, which is the origin)."""
+        self.tracker.clock = StageClock(self.device)
+        try:
+            return self._estimate(points, index, time)
+        finally:
+            self.stage_ms = dict(self.tracker.clock.ms)
+            self.tracker.clock = None
+
+    def _estimate(self, points: np.ndarray, index: int, time: float | None) -> tuple[np.ndarray, TrackResult | None]:
         prediction = constant_velocity(self.poses, self.origin, self.times, time, self.options.roll_pitch_rate)
         if not self.poses:
             return prediction, None
         o = self.options
         pts = self.tracking_points(points, index)
+        self._lap("downsample")
         result = self._tracked(pts, torch.as_tensor(prediction))
         reference = self.reference_fit()
         no_motion_yet = len(self.poses) == 1
@@ -133,8 +148,7 @@ class FieldOdometry:
     def _tracked(self, pts: torch.Tensor, start: torch.Tensor, searched: bool = False) -> TrackResult:
         """The tracker's result from `start`, with the scan's fit cost at the pose it returns."""
         result = self.tracker.track(pts, start)
-        fit = float(self.tracker.fit_costs(pts, result.pose[None])[0])
-        return dataclasses.replace(result, fit=fit, searched=searched)
+        return dataclasses.replace(result, searched=searched)
 
     def _searched(
         self, pts: torch.Tensor, velocity: np.ndarray | None, index: int, tracked: torch.Tensor
@@ -160,6 +174,7 @@ class FieldOdometry:
             min_steps,
             o.search_rounds,
         )
+        self._lap("search")
         return self._tracked(pts, found.pose, searched=True)
 
     def sweep_motion(self, period: float) -> np.ndarray | None:

@@ -23,6 +23,7 @@ import torch
 
 from nfslam.geometry.transforms import about_point, se3_exp, transform_points
 from nfslam.geometry.voxel import voxel_keys
+from nfslam.stageclock import StageClock
 from nfslam.tracking.options import TrackingOptions
 
 
@@ -67,6 +68,11 @@ class Tracker:
         self.options = options
         self.schedule = self._level_schedule(options.schedule, field.num_levels)
         self.levels_all = self.schedule[-1][0] if self.schedule else field.num_levels  # the last stage's levels
+        self.clock: StageClock | None = None  # where the caller wants the stages timed (the profile)
+
+    def _lap(self, stage: str) -> None:
+        if self.clock is not None:
+            self.clock.lap(stage)
 
     @staticmethod
     def _level_schedule(schedule: list[int], num_levels: int) -> list[tuple[int, int]]:
@@ -99,8 +105,13 @@ class Tracker:
             return ((s[0] - s[1]) / (2 * h)).T, v.all(dim=(0, 1))
 
     def robust_mean(self, points: torch.Tensor, pose: torch.Tensor, levels: int) -> tuple[float, float]:
+        """(robust mean |residual| of the points used, fraction of points inside the field) at `pose`."""
         with torch.no_grad():
-            _, sdf, valid = self._residuals(points, pose, levels)
+            return self._robust_mean_of(self._residuals(points, pose, levels))
+
+    def _robust_mean_of(self, evaluated: tuple) -> tuple[float, float]:
+        """`robust_mean` of an evaluation (q, sdf, valid) already made."""
+        _, sdf, valid = evaluated
         o = self.options
         use = valid & (sdf.abs() < o.max_residual)
         if not use.any():
@@ -110,24 +121,39 @@ class Tracker:
         return float((w * r.abs()).sum() / w.sum()), float(valid.float().mean())
 
     def track(self, points: torch.Tensor, initial: torch.Tensor) -> TrackResult:
-        """Optimise the pose of `points` (N, 3, LiDAR frame) starting from `initial` (4×4)."""
+        """Optimise the pose of `points` (N, 3, LiDAR frame) starting from `initial` (4×4); the result
+        carries the scan's fit cost at the pose it returns (`fit_costs`), from the evaluation that checked
+        it, so no evaluation of the start or the end pose is made twice."""
         o = self.options
         device = self.field.device
         points = points.to(device, torch.float32)
         initial = initial.to(device, torch.float64)
         points = self.spatial_order(points, initial)
+        self._lap("order")
         levels_all = self.levels_all
-        start_residual, start_valid = self.robust_mean(points, initial, levels_all)
-        # Enough points must lie where the first stage looks (its coarse levels, whose voxels are larger
-        # and reach farther off the surfaces than the finest); the end result is checked at the finest.
-        first_levels = self.schedule[0][0] if self.schedule else levels_all
-        if first_levels != levels_all:
-            _, start_valid = self.robust_mean(points, initial, first_levels)
+        with torch.no_grad():
+            at_start = self._residuals(points, initial, levels_all)
+            start_residual, start_valid = self._robust_mean_of(at_start)
+            # Enough points must lie where the first stage looks (its coarse levels, whose voxels are larger
+            # and reach farther off the surfaces than the finest); the end result is checked at the finest.
+            first_levels = self.schedule[0][0] if self.schedule else levels_all
+            first = at_start
+            if first_levels != levels_all:
+                first = self._residuals(points, initial, first_levels)
+                _, start_valid = self._robust_mean_of(first)
+        self._lap("check")
         if start_valid < o.min_valid_ratio:
-            return TrackResult(initial, 0, start_valid, start_residual, start_residual, "few-valid")
-        step = self.gauss_newton if o.optimizer == "gn" else self._gradient_descent
-        pose, iterations, flags = step(points, initial)
-        residual, valid = self.robust_mean(points, pose, levels_all)
+            fit = self._fit_of(at_start)
+            return TrackResult(initial, 0, start_valid, start_residual, start_residual, "few-valid", fit)
+        if o.optimizer == "gn":
+            pose, iterations, flags, at_end = self.gauss_newton(points, initial, first)
+        else:
+            pose, iterations, flags = self._gradient_descent(points, initial)
+            at_end = None
+        with torch.no_grad():
+            at_end = at_end if at_end is not None else self._residuals(points, pose, levels_all)
+            residual, valid = self._robust_mean_of(at_end)
+        self._lap("check")
         correction = float(torch.linalg.norm(pose[:3, 3] - initial[:3, 3]))
         if flags in ("", DEGENERATE):
             if valid < o.min_valid_ratio:
@@ -137,9 +163,14 @@ class Tracker:
             elif residual > o.max_residual_growth * start_residual:
                 flags = "residual-growth"
         if flags not in ("", DEGENERATE):
-            return TrackResult(initial, iterations, valid, residual, start_residual, flags)
+            return TrackResult(initial, iterations, valid, residual, start_residual, flags, self._fit_of(at_start))
         # a degenerate scan keeps the start pose only along the directions it does not constrain
-        return TrackResult(pose, iterations, valid, residual, start_residual, flags)
+        return TrackResult(pose, iterations, valid, residual, start_residual, flags, self._fit_of(at_end))
+
+    def _fit_of(self, evaluated: tuple) -> float:
+        """`fit_costs` of an evaluation (q, sdf, valid) with all levels, at the final kernel scale."""
+        _, sdf, valid = evaluated
+        return float(self._bounded_cost(sdf, valid, self.options.kernel_scale).mean())
 
     def spatial_order(self, points: torch.Tensor, pose: torch.Tensor) -> torch.Tensor:
         """The points sorted by the key of the finest voxel they fall in at `pose`, the order of the grid's
@@ -195,7 +226,9 @@ class Tracker:
             sdf, valid = self.field.sdf(q, levels=levels)
         return self._bounded_cost(sdf, valid, k).reshape(poses.shape[0], -1).mean(dim=1)
 
-    def gauss_newton(self, points: torch.Tensor, pose: torch.Tensor) -> tuple[torch.Tensor, int, str]:
+    def gauss_newton(
+        self, points: torch.Tensor, pose: torch.Tensor, first: tuple | None = None
+    ) -> tuple[torch.Tensor, int, str, tuple | None]:
         """Levenberg–Marquardt: a step that raises the robust cost is refused and the damping raised;
         steps are clamped to a trust region so that one bad linearisation cannot throw the pose off the map.
 
@@ -203,15 +236,21 @@ class Tracker:
         linearisation (the pose did not move) and only re-solves with more damping, and `max_refusals`
         refusals in a row end the stage; an accepted step's residuals are the next linearisation's. An
         accepted step costs seven evaluations per point (the residual and six for the gradient), a refused
-        one a single evaluation. (Keeping the gradient over several accepted steps, in the world frame,
-        until the points had moved 5 cm saved a third of the tracking time but doubled the ATE on KITTI 00
-        0–24 and quadrupled it on the simulated tiny sequence: the gradient is re-taken at every step.)"""
+        one a single evaluation; `first` is the evaluation (q, sdf, valid) at `pose` with the first stage's
+        levels where the caller made it. Returns the pose, the iterations, the flag, and the evaluation at
+        the returned pose with all levels where the last stage had them (None if not). (Keeping the gradient
+        over several accepted steps, in the world frame, until the points had moved 5 cm saved a third of the
+        tracking time but doubled the ATE on KITTI 00 0–24 and quadrupled it on the simulated tiny
+        sequence: the gradient is re-taken at every step.)"""
         o = self.options
         iterations, degenerate = 0, False
         for stage, (levels, n) in enumerate(self.schedule):
             lam = o.damping
             scale = self.stage_scale(stage)
-            cost, centre = self._robust_cost(points, pose, levels, scale)
+            if stage == 0 and first is not None:
+                cost, centre = float(self._bounded_cost(first[1], first[2], scale).mean()), first
+            else:
+                cost, centre = self._robust_cost(points, pose, levels, scale)
             system, refusals = None, 0
             for _ in range(n):
                 iterations += 1
@@ -219,7 +258,7 @@ class Tracker:
                     pivot = pose[:3, 3].clone()  # the twist turns about the sensor, not the world origin
                     system = self._linearise(centre, self._gradient(centre[0], levels), scale, pivot)
                     if isinstance(system, str):
-                        return pose, iterations, system
+                        return pose, iterations, system, None
                     degenerate |= system[3] is not None
                 with torch.no_grad():
                     delta = self._solve(system, lam)
@@ -244,7 +283,9 @@ class Tracker:
                     refusals += 1
                     if refusals >= o.max_refusals:
                         break
-        return pose, iterations, DEGENERATE if degenerate else ""
+            self._lap(f"levels{levels}")
+        at_end = centre if self.schedule and self.schedule[-1][0] == self.levels_all else None
+        return pose, iterations, DEGENERATE if degenerate else "", at_end
 
     @staticmethod
     def _solve(system: tuple, lam: float) -> torch.Tensor:
