@@ -147,8 +147,17 @@ def write_more_results(folder: Path) -> None:
               {"method": "TSDF (GT)", "acc_cm": None, "comp_cm": None, "cl1_cm": None, "cl2_cm": None,
                "fscore_percent": None, "time_s": 44.6, "memory_mib": 62.7}],
     )  # fmt: skip
+    profile = provenance(
+        "profile", preset="kitti", sequences={"kitti-tiny": {
+            "data": {"root": "kitti00_tiny"}, "frames": 25, "checkpoint_ms": 0.0, "record_ms": 4.0, "startup_s": 4.5,
+            "stage_ms": {"load": 20.0, "preprocess": 10.0, "track_levels3": 280.0, "map_forward_backward": 686.0},
+            "frame_ms": 1000.0, "first_frame_ms": 2600.0, "fps": 1.0, "wall_fps": 0.8, "points": 123020.0,
+            "map_points": 18484.0, "samples": 51087.0, "voxels": [27392, 91274, 286920], "map_mib": 65.0,
+            "flagged": 0}},
+    )  # fmt: skip
     docs = {"mapping": mapping, "semantics": semantics, "tracking": tracking, "tracking_speed": tracking_speed,
-            "mesh_eval": mesh_eval, "mesh_misses": mesh_misses, "mapping_table": mapping_table}  # fmt: skip
+            "mesh_eval": mesh_eval, "mesh_misses": mesh_misses, "mapping_table": mapping_table,
+            "profile": profile}  # fmt: skip
     for name, doc in docs.items():
         (folder / f"{name}.json").write_text(json.dumps(doc))
 
@@ -188,17 +197,21 @@ def test_render_puts_the_results_numbers_in_the_headline_table(tmp_path):
 def test_every_benchmark_script_renders_its_results_file(tmp_path):
     write_results(tmp_path / "results")
     write_more_results(tmp_path / "results")
-    _, report = render_report.render(tmp_path / "results", README, ROOT / "eval")
+    readme, report = render_report.render(tmp_path / "results", README, ROOT / "eval")
     assert "## Benchmarks without a results file" not in report  # every eval/ script has a results file here
     assert "eval/provenance.py" not in report  # a helper, not a benchmark
     sections = ("## Mapping", "### speed", "### memory", "### quality", "### masks", "### exact",
                 "## Semantic mapping's memory", "## Tracking bias", "## Tracking speed: point order",
                 "## eval-mesh speed", "## Where a mesh misses the observed ground truth",
-                "## Mapping table")  # fmt: skip
+                "## Mapping table", "## Whole-loop profile")  # fmt: skip
     for text in sections:
         assert f"\n{text}\n" in report, text
+    assert "| **track** | 280.0 |" in report and "| 27392 / 91274 / 286920 |" in report
+    headline = "kitti-tiny (25 frames): 1000 ms per frame, 1.00 fps (0.80 with start-up; track 280 ms, map 686 ms)"
+    assert headline in readme
     assert "(No renderer for this results file" not in report
-    benchmarks = ("mapping", "semantics", "tracking", "tracking_speed", "mesh_eval", "mesh_misses", "mapping_table")
+    benchmarks = ("mapping", "semantics", "tracking", "tracking_speed", "mesh_eval", "mesh_misses", "mapping_table",
+                  "profile")  # fmt: skip
     for benchmark in benchmarks:
         assert f"- results file: `eval/results/{benchmark}.json`" in report
         assert f"- commit: `{benchmark}-commit`, 2030-01-04T00:00:00+00:00" in report
