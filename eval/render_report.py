@@ -294,10 +294,11 @@ def rows_profile(docs: dict[str, dict]) -> list[tuple[str, str, str, str]]:
     doc = docs.get("profile")
     if doc is None:
         return []
+    from bench_profile import group_ms  # the profile table's own stage groups
+
     parts = []
     for name, fig in doc["sequences"].items():
-        track = sum(ms for k, ms in fig["stage_ms"].items() if k.startswith("track_"))
-        mapping = sum(ms for k, ms in fig["stage_ms"].items() if k.startswith("map_"))
+        track, mapping = group_ms(fig, ("track_",)), group_ms(fig, ("map_",))
         parts.append(
             f"{name} ({fig['frames']} frames): {fig['frame_ms']:.0f} ms per frame, {fig['fps']:.2f} fps "
             f"({fig['wall_fps']:.2f} with start-up; track {track:.0f} ms, map {mapping:.0f} ms)"

@@ -84,10 +84,6 @@ class FieldOdometry:
         self.device = field.device
         self.stage_ms: dict[str, float] = {}  # the last `estimate`'s milliseconds per stage
 
-    def _lap(self, stage: str) -> None:
-        if self.tracker.clock is not None:
-            self.tracker.clock.lap(stage)
-
     def tracking_points(self, points: np.ndarray, index: int) -> torch.Tensor:
         """The scan down-sampled for tracking, at most `max_points` of it (a subset fixed by the frame index,
         so a resumed run picks the same points)."""
@@ -110,11 +106,9 @@ class FieldOdometry:
     ) -> tuple[np.ndarray, TrackResult | None]:
         """The pose of the next scan (and the tracker's report; None for the first scan, which is the origin)."""
         self.tracker.clock = StageClock(self.device)
-        try:
-            return self._estimate(points, index, time)
-        finally:
-            self.stage_ms = dict(self.tracker.clock.ms)
-            self.tracker.clock = None
+        estimate = self._estimate(points, index, time)
+        self.stage_ms = dict(self.tracker.clock.ms)
+        return estimate
 
     def _estimate(self, points: np.ndarray, index: int, time: float | None) -> tuple[np.ndarray, TrackResult | None]:
         prediction = constant_velocity(self.poses, self.origin, self.times, time, self.options.roll_pitch_rate)
@@ -122,7 +116,7 @@ class FieldOdometry:
             return prediction, None
         o = self.options
         pts = self.tracking_points(points, index)
-        self._lap("downsample")
+        self.tracker.clock.lap("downsample")
         result = self._tracked(pts, torch.as_tensor(prediction))
         reference = self.reference_fit()
         no_motion_yet = len(self.poses) == 1
@@ -174,7 +168,7 @@ class FieldOdometry:
             min_steps,
             o.search_rounds,
         )
-        self._lap("search")
+        self.tracker.clock.lap("search")
         return self._tracked(pts, found.pose, searched=True)
 
     def sweep_motion(self, period: float) -> np.ndarray | None:

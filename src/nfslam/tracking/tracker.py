@@ -68,11 +68,8 @@ class Tracker:
         self.options = options
         self.schedule = self._level_schedule(options.schedule, field.num_levels)
         self.levels_all = self.schedule[-1][0] if self.schedule else field.num_levels  # the last stage's levels
-        self.clock: StageClock | None = None  # where the caller wants the stages timed (the profile)
-
-    def _lap(self, stage: str) -> None:
-        if self.clock is not None:
-            self.clock.lap(stage)
+        # ms per stage; the odometry hands in a fresh clock for each scan and reads it afterwards
+        self.clock = StageClock(field.device)
 
     @staticmethod
     def _level_schedule(schedule: list[int], num_levels: int) -> list[tuple[int, int]]:
@@ -104,13 +101,9 @@ class Tracker:
             s, v = s.reshape(2, 3, -1), v.reshape(2, 3, -1)
             return ((s[0] - s[1]) / (2 * h)).T, v.all(dim=(0, 1))
 
-    def robust_mean(self, points: torch.Tensor, pose: torch.Tensor, levels: int) -> tuple[float, float]:
-        """(robust mean |residual| of the points used, fraction of points inside the field) at `pose`."""
-        with torch.no_grad():
-            return self._robust_mean_of(self._residuals(points, pose, levels))
-
     def _robust_mean_of(self, evaluated: tuple) -> tuple[float, float]:
-        """`robust_mean` of an evaluation (q, sdf, valid) already made."""
+        """(robust mean |residual| of the points used, fraction of points inside the field) of an
+        evaluation (q, sdf, valid) already made."""
         _, sdf, valid = evaluated
         o = self.options
         use = valid & (sdf.abs() < o.max_residual)
@@ -129,7 +122,7 @@ class Tracker:
         points = points.to(device, torch.float32)
         initial = initial.to(device, torch.float64)
         points = self.spatial_order(points, initial)
-        self._lap("order")
+        self.clock.lap("order")
         levels_all = self.levels_all
         with torch.no_grad():
             at_start = self._residuals(points, initial, levels_all)
@@ -141,7 +134,7 @@ class Tracker:
             if first_levels != levels_all:
                 first = self._residuals(points, initial, first_levels)
                 _, start_valid = self._robust_mean_of(first)
-        self._lap("check")
+        self.clock.lap("check")
         if start_valid < o.min_valid_ratio:
             fit = self._fit_of(at_start)
             return TrackResult(initial, 0, start_valid, start_residual, start_residual, "few-valid", fit)
@@ -153,7 +146,7 @@ class Tracker:
         with torch.no_grad():
             at_end = at_end if at_end is not None else self._residuals(points, pose, levels_all)
             residual, valid = self._robust_mean_of(at_end)
-        self._lap("check")
+        self.clock.lap("check")
         correction = float(torch.linalg.norm(pose[:3, 3] - initial[:3, 3]))
         if flags in ("", DEGENERATE):
             if valid < o.min_valid_ratio:
@@ -283,7 +276,7 @@ class Tracker:
                     refusals += 1
                     if refusals >= o.max_refusals:
                         break
-            self._lap(f"levels{levels}")
+            self.clock.lap(f"levels{levels}")
         at_end = centre if self.schedule and self.schedule[-1][0] == self.levels_all else None
         return pose, iterations, DEGENERATE if degenerate else "", at_end
 
