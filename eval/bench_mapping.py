@@ -164,7 +164,7 @@ def memory_rows(fig: dict) -> list[list[str]]:
         ["voxels per level (coarse → fine)", " / ".join(f"{v:,}" for v in fig["voxels_per_level"])],
         ["corners per level", " / ".join(f"{v:,}" for v in fig["corners_per_level"])],
         ["field (features, MLPs, indices)", f"{fig['field_mib']:.1f} MiB"],
-        ["mapper (importance, anchors, replay)", f"{fig['mapper_mib']:.1f} MiB"],
+        ["mapper (importance weights, replay)", f"{fig['mapper_mib']:.1f} MiB"],
         ["replay buffer points", f"{fig['replay_points']:,}"],
         ["peak resident memory (process)", f"{fig['peak_rss_mib']:.0f} MiB"],
         ["mean map ms per frame", f"{fig['mean_map_ms']:.0f}"],

@@ -12,7 +12,8 @@ active, the fit and validity checks, the pose search); mapping (down-sampling, r
 targets, voxel allocation, replay, look-ups, the optimiser's forward/backward and steps, the write-back);
 then the checkpoints, and what is left of the wall time (recording the run directory, the loop itself).
 Beside them: points per scan and after down-sampling, training samples, voxels per level at the end, and
-the map's memory. Speed-ups are chosen from this table and shown in it.
+the map's memory, the number and size of the checkpoints, and the process's peak resident memory.
+Speed-ups are chosen from this table and shown in it.
 
 Sequences: `kitti-tiny` (`../shared/data/kitti00_tiny`, 25 real scans), `town` (`nfslam simulate --preset
 town`, its first `--town-frames` scans) and, with `--trajectory`, a sequence simulated along a KITTI pose
@@ -23,6 +24,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import resource
 import subprocess
 import sys
 import time
@@ -105,6 +107,8 @@ def profile(root: Path, preset: str, run_dir: Path, device: str = "cpu") -> dict
         "frames": n,
         "stage_ms": dict(sorted(stages.items(), key=lambda kv: kv[0])),
         "checkpoint_ms": checkpoint_ms,
+        "checkpoints": outcome.checkpoints,
+        "checkpoint_mib": outcome.checkpoint_bytes / 2**20,  # the last one written
         "record_ms": rest_ms,
         "startup_s": total_s - outcome.wall_s,
         "frame_ms": outcome.wall_s * 1000.0 / n,
@@ -117,6 +121,8 @@ def profile(root: Path, preset: str, run_dir: Path, device: str = "cpu") -> dict
         "voxels": [int(v) for v in field.num_voxels()],
         "map_mib": frames[-1].map_mib if frames else 0.0,
         "flagged": outcome.flagged,
+        # KiB on Linux; the process's peak so far (the simulator runs in its own process)
+        "peak_rss_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
     }
 
 
@@ -148,8 +154,21 @@ def rows(doc: dict) -> list[tuple[str, list[str], bool]]:
     out.append(("training samples", [f"{seqs[s]['samples']:.0f}" for s in names], False))
     out.append(("voxels per level (end)", [" / ".join(map(str, seqs[s]["voxels"])) for s in names], False))
     out.append(("map MiB (end)", [f"{seqs[s]['map_mib']:.0f}" for s in names], False))
+    out.append(("checkpoints written / MiB of the last", [checkpoint_text(seqs[s]) for s in names], False))
+    out.append(("peak resident memory MiB (process, so far)", [f"{seqs[s]['peak_rss_mib']:.0f}" for s in names], False))
     out.append(("flagged frames", [str(seqs[s]["flagged"]) for s in names], False))
     return out
+
+
+def checkpoint_share(fig: dict) -> float:
+    """Per cent of the wall time spent writing checkpoints."""
+    return 100.0 * fig["checkpoint_ms"] / fig["frame_ms"]
+
+
+def checkpoint_text(fig: dict) -> str:
+    if not fig["checkpoints"]:
+        return "0"
+    return f"{fig['checkpoints']} / {fig['checkpoint_mib']:.0f} ({checkpoint_share(fig):.1f} % of the time)"
 
 
 def markdown(doc: dict) -> str:

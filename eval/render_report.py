@@ -294,14 +294,21 @@ def rows_profile(docs: dict[str, dict]) -> list[tuple[str, str, str, str]]:
     doc = docs.get("profile")
     if doc is None:
         return []
-    from bench_profile import group_ms  # the profile table's own stage groups
+    from bench_profile import checkpoint_share, group_ms  # the profile table's own stage groups and share
 
     parts = []
     for name, fig in doc["sequences"].items():
         track, mapping = group_ms(fig, ("track_",)), group_ms(fig, ("map_",))
+        checkpoints = ""
+        if fig["checkpoints"]:
+            checkpoints = (
+                f"; {fig['checkpoints']} checkpoints, {checkpoint_share(fig):.1f} % of the time, "
+                f"the last {fig['checkpoint_mib']:.0f} MiB"
+            )
         parts.append(
             f"{name} ({fig['frames']} frames): {fig['frame_ms']:.0f} ms per frame, {fig['fps']:.2f} fps "
-            f"({fig['wall_fps']:.2f} with start-up; track {track:.0f} ms, map {mapping:.0f} ms)"
+            f"({fig['wall_fps']:.2f} with start-up; track {track:.0f} ms, map {mapping:.0f} ms"
+            f"{checkpoints}; peak RSS {fig['peak_rss_mib']:.0f} MiB)"
         )
     gpu = " GPU (`--device cuda`): unmeasured." if doc.get("machine", {}).get("device") == "cpu" else ""
     what = f"whole-loop profile, `{doc['preset']}` preset (`nfslam run`'s loop, CPU)"

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import io
+
 import numpy as np
 import pytest
 import torch
@@ -72,6 +74,43 @@ def test_corners_are_shared_and_growth_keeps_existing_features() -> None:
     assert field.num_corners()[0] > 4096
     assert torch.equal(field.features[0].detach()[:27], rows_before)
     assert torch.equal(field(probe).sdf.detach(), before)
+
+
+def _pickled(obj) -> tuple[object, int]:
+    """`obj` through torch.save/torch.load (a checkpoint's path), and the bytes it took."""
+    buffer = io.BytesIO()
+    torch.save(obj, buffer)
+    size = buffer.tell()
+    buffer.seek(0)
+    return torch.load(buffer, weights_only=False), size
+
+
+def _tables_equal(a: NeuralField, b: NeuralField) -> bool:
+    tables = zip([*a.features, *a.semantic_features], [*b.features, *b.semantic_features], strict=True)
+    return all(torch.equal(x, y) for x, y in tables)
+
+
+def test_a_saved_field_holds_only_its_rows_in_use_and_grows_on_as_before() -> None:
+    field = _field(resolution=0.5, levels=2, semantic_dim=4, semantic_classes=4)
+    field.allocate(torch.rand(200, 3) * 8.0)  # under 2048 corners per level: the first 4096 rows half empty
+    used, capacity = field.num_corners(), [t.shape[0] for t in field.features]
+    assert all(2 * u < c for u, c in zip(used, capacity, strict=True))  # mostly headroom: worth trimming
+    empty = _pickled(_field(resolution=0.5, levels=2, semantic_dim=4, semantic_classes=4))[1]  # MLPs, generators
+    copy, size = _pickled(field)
+    row = (field.feature_dim + field.semantic_feature_dim) * 4  # bytes per corner: geometry and semantics
+    index = sum(g.num_voxels * 12 + g.num_corners * 12 for g in field.grids)  # sorted keys, slots and rows
+    headroom = sum(c - u for u, c in zip(used, capacity, strict=True)) * row
+    slack = 32 * 1024  # the growth records (generator states) and pickling overhead
+    assert headroom > 4 * slack and size < empty + sum(used) * row + index + slack
+    # The copy's tables are the original's, unused rows (their random initial values) included, so a
+    # resumed run allocates, grows and draws exactly as the uninterrupted one.
+    assert _tables_equal(field, copy)
+    more = torch.rand(20_000, 3) * 60.0 + 25.0
+    field.allocate(more)
+    copy.allocate(more)
+    assert _tables_equal(field, copy)
+    probe = torch.rand(500, 3) * 80.0
+    assert torch.equal(field(probe).sdf, copy(probe).sdf)
 
 
 def test_allocation_is_idempotent_and_dilation_surrounds_observed_voxels() -> None:

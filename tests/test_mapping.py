@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import io
+
 import numpy as np
 import open3d as o3d
 import pytest
@@ -160,6 +162,33 @@ def test_mapping_street_b_leaves_street_a_nearly_unchanged(world) -> None:
     assert abs(_surface_error(field, probe) - error_a) < 0.002
     probe_b = probe + torch.tensor([STREET_B, 0.0, 0.0])
     assert _surface_error(field, probe_b) < 0.08  # B was learnt with the frozen decoders
+
+
+def test_a_saved_mapper_holds_only_its_rows_in_use_and_maps_on_identically(world) -> None:
+    field = NeuralField(0.1, 3)
+    mapper = Mapper(field, _options(iters=8, reg_weights=[0.01, 0.003, 0.001]))
+    for x in (-1.0, 0.0):
+        mapper.update(*_scan(world, x))
+    buffer = io.BytesIO()
+    torch.save(mapper, buffer)  # the mapper holds the field: both are in the file once
+    size = buffer.tell()
+    buffer.seek(0)
+    copy = torch.load(buffer, weights_only=False)
+    used = field.num_corners()
+    capacity = [t.shape[0] for t in field.features]
+    in_use = sum(n * field.feature_dim * 4 * 2 for n in used)  # features and importance
+    headroom = sum((c - n) * field.feature_dim * 4 * 2 for n, c in zip(used, capacity, strict=True))
+    # Sorted voxel keys and their slots, sorted corner keys and their rows, observed voxels' keys: the
+    # (V, 8) corner table is rebuilt from them, not saved.
+    index = sum(g.num_voxels * 12 + g.num_corners * 12 + g.observed.numel() * 8 for g in field.grids)
+    slack = 128 * 1024  # generators and their recorded states, MLPs, options, pickling overhead
+    assert headroom > 10 * slack and size < in_use + index + slack
+    for x in (1.0, 2.0):
+        scan, pose = _scan(world, x)
+        mapper.update(scan, pose)
+        copy.update(scan, pose)
+    for a, b in zip([*field.features, *mapper.importance], [*copy.field.features, *copy.importance], strict=True):
+        assert torch.equal(a, b)
 
 
 def test_importance_regularisation_resists_rewriting_a_mapped_area(world) -> None:

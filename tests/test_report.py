@@ -153,7 +153,7 @@ def write_more_results(folder: Path) -> None:
             "stage_ms": {"load": 20.0, "preprocess": 10.0, "track_levels3": 280.0, "map_forward_backward": 686.0},
             "frame_ms": 1000.0, "first_frame_ms": 2600.0, "fps": 1.0, "wall_fps": 0.8, "points": 123020.0,
             "map_points": 18484.0, "samples": 51087.0, "voxels": [27392, 91274, 286920], "map_mib": 65.0,
-            "flagged": 0}},
+            "flagged": 0, "checkpoints": 2, "checkpoint_mib": 150.0, "peak_rss_mib": 700.0}},
     )  # fmt: skip
     docs = {"mapping": mapping, "semantics": semantics, "tracking": tracking, "tracking_speed": tracking_speed,
             "mesh_eval": mesh_eval, "mesh_misses": mesh_misses, "mapping_table": mapping_table,
@@ -207,7 +207,12 @@ def test_every_benchmark_script_renders_its_results_file(tmp_path):
     for text in sections:
         assert f"\n{text}\n" in report, text
     assert "| **track** | 280.0 |" in report and "| 27392 / 91274 / 286920 |" in report
-    headline = "kitti-tiny (25 frames): 1000 ms per frame, 1.00 fps (0.80 with start-up; track 280 ms, map 686 ms)"
+    assert "| checkpoints written / MiB of the last | 2 / 150 (0.0 % of the time) |" in report
+    assert "| peak resident memory MiB (process, so far) | 700 |" in report
+    headline = (
+        "kitti-tiny (25 frames): 1000 ms per frame, 1.00 fps (0.80 with start-up; track 280 ms, map 686 ms; "
+        "2 checkpoints, 0.0 % of the time, the last 150 MiB; peak RSS 700 MiB)"
+    )
     assert headline in readme
     assert "(No renderer for this results file" not in report
     benchmarks = ("mapping", "semantics", "tracking", "tracking_speed", "mesh_eval", "mesh_misses", "mapping_table",

@@ -17,7 +17,7 @@ from nfslam.errors import InputError
 from nfslam.results import atomic_path
 
 CHECKPOINT = "checkpoint.pt"
-FORMAT = 1
+FORMAT = 2  # 2: tables saved without their unused capacity
 
 
 def save_checkpoint(path: Path, state: dict[str, Any]) -> None:

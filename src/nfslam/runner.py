@@ -29,6 +29,8 @@ class RunOutcome:
     step_ms: list[float] = field(default_factory=list)
     flagged: int = 0
     checkpoint_ms: float = 0.0  # writing checkpoints, all of them
+    checkpoints: int = 0  # how many were written
+    checkpoint_bytes: int = 0  # the size of the last one
     mesh_path: Path | None = None
     labels_path: Path | None = None  # mesh_labels.npy (semantics on)
     triangles: int = 0
@@ -82,6 +84,8 @@ def run_pipeline(
             t = time.perf_counter()
             save_checkpoint(run_dir / CHECKPOINT, pipeline.checkpoint_state(done))
             outcome.checkpoint_ms += (time.perf_counter() - t) * 1000.0
+            outcome.checkpoints += 1
+            outcome.checkpoint_bytes = (run_dir / CHECKPOINT).stat().st_size
 
     def finish() -> None:
         if mesh:

@@ -152,6 +152,25 @@ class SparseGrid:
         """(V, 3) integer coordinates of the allocated voxels."""
         return decode_keys(self.keys)
 
+    def __getstate__(self) -> dict:
+        """Pickled (a checkpoint) without the (V, 8) corner table, the largest of the index arrays: it
+        follows from the voxel and corner keys, and `__setstate__` rebuilds it, capacity included, so
+        that a resumed run grows the table when an uninterrupted one would."""
+        state = self.__dict__.copy()
+        state["_corners"] = self._corners.shape[0]  # its capacity
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        capacity = state["_corners"]
+        self.__dict__.update(state)
+        if isinstance(capacity, torch.Tensor):  # an older format, which `load_checkpoint` then rejects
+            return
+        self._corners = torch.zeros((capacity, 8), dtype=torch.int32, device=self.device)
+        if self.num_voxels:
+            corner_keys = encode_keys(decode_keys(self.keys)[:, None, :] + self.offsets[None])  # (V, 8)
+            pos, _ = sorted_lookup(self.corner_keys, corner_keys)
+            self._corners[self.slots.long()] = self.corner_rows[pos]
+
     def state(self) -> dict[str, torch.Tensor]:
         return {
             "keys": self.keys,

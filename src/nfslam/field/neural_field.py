@@ -62,6 +62,16 @@ class FieldOutput:
     extra: torch.Tensor | None  # (Q, E) extra channels (e.g. semantic logits), or None
 
 
+@dataclass(frozen=True)
+class _Growth:
+    """A feature table's growth: rows `start`..`capacity` drawn from these generator states."""
+
+    start: int
+    capacity: int
+    state: torch.Tensor
+    sem_state: torch.Tensor | None
+
+
 class NeuralField(nn.Module):
     """Hierarchical neural feature field: sparse corner features per level + one MLP per level."""
 
@@ -108,6 +118,7 @@ class NeuralField(nn.Module):
         self.features = nn.ParameterList(
             nn.Parameter(self._init_rows(0)) for _ in range(levels)
         )  # (capacity, F) per level; rows >= grid.num_corners are not used yet
+        self._growths: list[_Growth | None] = [None] * levels  # each table's last growth (checkpoints)
         self._init_semantics(
             semantic_dim,
             semantic_feature_dim,
@@ -208,12 +219,55 @@ class NeuralField(nn.Module):
         if rows <= old.shape[0]:
             return
         capacity = max(rows, 2 * old.shape[0], 4096)
+        self._growths[level] = _Growth(old.shape[0], capacity, self._gen.get_state(), self._sem_state())
         table = torch.cat((old.detach(), self._init_rows(capacity - old.shape[0])), dim=0)
         self.features[level] = nn.Parameter(table, requires_grad=old.requires_grad)
         if self.has_semantics:
             sem = self.semantic_features[level]
             grown = torch.cat((sem.detach(), self._init_semantic_rows(capacity - sem.shape[0])), dim=0)
             self.semantic_features[level] = nn.Parameter(grown, requires_grad=sem.requires_grad)
+
+    def _sem_state(self) -> torch.Tensor | None:
+        return self._sem_gen.get_state() if self.has_semantics else None
+
+    # -- checkpoints ---------------------------------------------------------------------------------------
+    def __getstate__(self) -> dict:
+        """Pickled (a checkpoint) with the feature rows in use only, so the file follows the map and not
+        the tables' doubling headroom. The unused rows hold the random initial values of the table's last
+        growth, which `__setstate__` draws again from the generator state recorded before it: a resumed
+        run allocates from exactly the values an uninterrupted one would."""
+        state = self.__dict__.copy()
+        modules = dict(state["_modules"])
+        modules["features"] = self._used_rows(self.features)
+        if self.has_semantics:
+            modules["semantic_features"] = self._used_rows(self.semantic_features)
+        state["_modules"] = modules
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        super().__setstate__(state)
+        # An older format has no growth record; `load_checkpoint` rejects it once it is read.
+        for k, growth in enumerate(getattr(self, "_growths", ())):
+            if growth is None:
+                continue
+            self.features[k] = self._regrown(self.features[k], growth, growth.state, self.feature_dim)
+            if self.has_semantics:
+                dim = self.semantic_feature_dim
+                self.semantic_features[k] = self._regrown(self.semantic_features[k], growth, growth.sem_state, dim)
+
+    def _used_rows(self, tables: nn.ParameterList) -> nn.ParameterList:
+        return nn.ParameterList(
+            nn.Parameter(t.detach()[: g.num_corners].clone(), requires_grad=t.requires_grad)
+            for t, g in zip(tables, self.grids, strict=True)
+        )
+
+    def _regrown(self, used: torch.Tensor, growth: _Growth, gen_state: torch.Tensor, dim: int) -> nn.Parameter:
+        """`used` rows followed by the unused tail of the last growth's random draw, redrawn."""
+        gen = torch.Generator(device="cpu")
+        gen.set_state(gen_state)
+        drawn = torch.randn((growth.capacity - growth.start, dim), generator=gen) * self.feature_std
+        tail = drawn[used.shape[0] - growth.start :].to(used.device)
+        return nn.Parameter(torch.cat((used.detach(), tail), dim=0), requires_grad=used.requires_grad)
 
     # -- evaluation ----------------------------------------------------------------------------------------
     def lookup(self, points: torch.Tensor, level: int) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:

@@ -12,7 +12,7 @@ One `Mapper.update(scan, pose)`:
    each finer level joins and its prediction is added. Only touched rows are ever read or written, so an
    iteration costs O(batch), not O(map): no dense gradient or Adam state over the whole feature table;
    a fresh Adam per frame (as SHINE-Mapping's incremental mode) needs no global optimiser state;
-6. write the rows back; update the forgetting anchors and importance weights, and the replay buffer.
+6. write the rows back; update the importance weights and the replay buffer.
 
 Forgetting (paper Sec. 3.B): far from the sensor, SHINE-Mapping's regulariser γ_k Σ Ω (w - w_prev)²
 with Ω the accumulated |∂L/∂w| of earlier frames and w_prev the features as the previous frame left them;
@@ -122,8 +122,6 @@ class Mapper:
             raise ValueError(f"mapping.reg_weights needs 1 or {n} values (one per level, coarse → fine)")
         self.reg_weights = list(options.reg_weights) * (n if len(options.reg_weights) == 1 else 1)
         self.importance = [torch.zeros((0, field.feature_dim), device=self.device) for _ in range(n)]
-        self.anchor = [torch.zeros((0, field.feature_dim), device=self.device) for _ in range(n)]
-        self._rows_ready = [0] * n  # rows whose anchor has been initialised, per level
         replay = options.replay
         self.replay = ReplayBuffer(replay.capacity, replay.radius, replay.voxel_size or field.resolution, self.device)
         self.frames = 0
@@ -261,24 +259,18 @@ class Mapper:
 
     # -- pieces --------------------------------------------------------------------------------------------
     def _grow_state(self) -> None:
-        """Extend importance (zeros) and anchors (the rows' initial values) to newly allocated rows.
+        """Extend the importance weights (zeros) to newly allocated rows.
 
-        Both follow the feature table's capacity (which doubles), so growing them is amortised O(1) per
-        new row instead of a copy of the whole table every frame."""
-        for k, grid in enumerate(self.field.grids):
-            table = self.field.features[k].detach()
-            if self.anchor[k].shape[0] < table.shape[0]:
-                have = self.anchor[k].shape[0]
-                anchor = torch.empty_like(table)
-                anchor[:have] = self.anchor[k]
-                importance = torch.zeros_like(table)
-                importance[:have] = self.importance[k]
-                self.anchor[k], self.importance[k] = anchor, importance
-                self._rows_ready[k] = min(self._rows_ready[k], have)
-            ready, need = self._rows_ready[k], grid.num_corners
-            if need > ready:
-                self.anchor[k][ready:need] = table[ready:need]
-                self._rows_ready[k] = need
+        They follow the feature table's capacity (which doubles), so growing them is amortised O(1) per
+        new row instead of a copy of the whole table every frame. The forgetting regulariser's anchor
+        needs no table of its own: it is each row's value when the frame starts, which the frame-local
+        copy in `_optimise` already holds."""
+        for k in range(self.field.num_levels):
+            capacity = self.field.features[k].shape[0]
+            if self.importance[k].shape[0] < capacity:
+                grown = self.importance[k].new_zeros((capacity, self.field.feature_dim))
+                grown[: self.importance[k].shape[0]] = self.importance[k]
+                self.importance[k] = grown
 
     def _lookup(
         self, samples: torch.Tensor, coarsest: tuple[torch.Tensor, torch.Tensor, torch.Tensor] | None = None
@@ -336,7 +328,7 @@ class Mapper:
         n_levels = field_.num_levels
         train_decoders = not (opt.freeze_decoders_after and self.frames >= opt.freeze_decoders_after)
         local = [field_.features[k].detach()[lv.rows].clone().requires_grad_(True) for k, lv in enumerate(levels)]
-        anchor = [self.anchor[k][lv.rows] for k, lv in enumerate(levels)]
+        anchor = [t.detach().clone() for t in local]  # w_prev of the regulariser: the rows at frame start
         omega = [self.importance[k][lv.rows] for k, lv in enumerate(levels)]
         grad_sum = [torch.zeros_like(t) for t in local]
         active_iters = [0] * n_levels
@@ -401,7 +393,6 @@ class Mapper:
         with torch.no_grad():
             for k, lv in enumerate(levels):
                 field_.features[k][lv.rows] = local[k].detach()
-                self.anchor[k][lv.rows] = local[k].detach()
                 if active_iters[k]:
                     self.importance[k][lv.rows] += grad_sum[k] / active_iters[k]
         for p in field_.decoders.parameters():
@@ -445,9 +436,27 @@ class Mapper:
 
     # -- bookkeeping ---------------------------------------------------------------------------------------
     def memory_bytes(self) -> int:
-        """Bytes of the mapper's own state (importance, anchors, replay buffer), besides the field's."""
-        total = sum(t.numel() * t.element_size() for t in self.importance + self.anchor)  # allocated capacity
+        """Bytes of the mapper's own state (importance weights, replay buffer), besides the field's."""
+        total = sum(t.numel() * t.element_size() for t in self.importance)  # allocated capacity
         return int(total + self.replay.memory_bytes())
+
+    # -- checkpoints ---------------------------------------------------------------------------------------
+    def __getstate__(self) -> dict:
+        """Pickled (a checkpoint) with the importance weights of the rows in use only: the rest of each
+        table's capacity is zeros, so the file follows the map and not its doubling headroom."""
+        state = self.__dict__.copy()
+        used = self.field.num_corners()
+        state["importance"] = [t[:n].clone() for t, n in zip(self.importance, used, strict=True)]
+        state["importance_capacity"] = [t.shape[0] for t in self.importance]
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        trimmed = state["importance"]
+        capacity = state.pop("importance_capacity", [t.shape[0] for t in trimmed])  # an older format
+        state["importance"] = [
+            torch.cat((t, t.new_zeros((c - t.shape[0], t.shape[1])))) for t, c in zip(trimmed, capacity, strict=True)
+        ]
+        self.__dict__.update(state)
 
 
 class _SemanticBatch:
