@@ -248,7 +248,10 @@ def rows_sequences(docs: dict[str, dict]) -> list[tuple[str, str, str, str]]:
     if doc is None:
         return []
     rows = []
-    command, machine = f"`{doc.get('command', '')}`", machine_of(doc)
+    machine = machine_of(doc)
+    # Each record is measured on its own (the file keeps the others'), so each row names the command that
+    # reproduces it rather than the last command that wrote the file.
+    command = lambda r: f"`python eval/bench_sequences.py --seqs {r['seq']}`"  # noqa: E731
     for r in doc.get("records", []):
         n = r["nfslam"]
         order = sorted(
@@ -262,7 +265,7 @@ def rows_sequences(docs: dict[str, dict]) -> list[tuple[str, str, str, str]]:
         what = (
             f"simulated KITTI {r['seq']} along its real trajectory: {r['frames']} frames, {distance(n['distance_m'])}"
         )
-        rows.append((what, result, machine, command))
+        rows.append((what, result, machine, command(r)))
     for r in doc.get("records", []):
         if "mesh" not in r:
             continue
@@ -273,7 +276,7 @@ def rows_sequences(docs: dict[str, dict]) -> list[tuple[str, str, str, str]]:
             f"(×{m['c_l1_ratio']:.2f}), F-score {m['own']['fscore']:.1f} vs {m['gt']['fscore']:.1f} % "
             f"(×{m['f_ratio']:.2f})"
         )
-        rows.append((what, result, machine, command))
+        rows.append((what, result, machine, command(r)))
     return rows
 
 
