@@ -69,3 +69,16 @@ def small_scene_mapping_options(**overrides):
     )
     base.update(overrides)
     return MappingOptions(**base)
+
+
+def saved_and_loaded(obj):
+    """`obj` through torch.save and torch.load, a checkpoint's path, and the bytes the file took."""
+    import io
+
+    import torch
+
+    buffer = io.BytesIO()
+    torch.save(obj, buffer)
+    size = buffer.tell()
+    buffer.seek(0)
+    return torch.load(buffer, weights_only=False), size

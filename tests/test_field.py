@@ -2,14 +2,13 @@
 
 from __future__ import annotations
 
-import io
-
 import numpy as np
 import pytest
 import torch
 
 from nfslam.field import CORNER_OFFSETS, NeuralField
 from nfslam.geometry import decode_keys, encode_keys, merge_sorted, se3_exp, so3_exp, voxel_downsample
+from tests.conftest import saved_and_loaded
 
 
 def _field(resolution: float = 0.5, levels: int = 2, **kw) -> NeuralField:
@@ -76,15 +75,6 @@ def test_corners_are_shared_and_growth_keeps_existing_features() -> None:
     assert torch.equal(field(probe).sdf.detach(), before)
 
 
-def _pickled(obj) -> tuple[object, int]:
-    """`obj` through torch.save/torch.load (a checkpoint's path), and the bytes it took."""
-    buffer = io.BytesIO()
-    torch.save(obj, buffer)
-    size = buffer.tell()
-    buffer.seek(0)
-    return torch.load(buffer, weights_only=False), size
-
-
 def _tables_equal(a: NeuralField, b: NeuralField) -> bool:
     tables = zip([*a.features, *a.semantic_features], [*b.features, *b.semantic_features], strict=True)
     return all(torch.equal(x, y) for x, y in tables)
@@ -95,8 +85,9 @@ def test_a_saved_field_holds_only_its_rows_in_use_and_grows_on_as_before() -> No
     field.allocate(torch.rand(200, 3) * 8.0)  # under 2048 corners per level: the first 4096 rows half empty
     used, capacity = field.num_corners(), [t.shape[0] for t in field.features]
     assert all(2 * u < c for u, c in zip(used, capacity, strict=True))  # mostly headroom: worth trimming
-    empty = _pickled(_field(resolution=0.5, levels=2, semantic_dim=4, semantic_classes=4))[1]  # MLPs, generators
-    copy, size = _pickled(field)
+    fresh = _field(resolution=0.5, levels=2, semantic_dim=4, semantic_classes=4)
+    empty = saved_and_loaded(fresh)[1]  # MLPs, generators
+    copy, size = saved_and_loaded(field)
     row = (field.feature_dim + field.semantic_feature_dim) * 4  # bytes per corner: geometry and semantics
     index = sum(g.num_voxels * 12 + g.num_corners * 12 for g in field.grids)  # sorted keys, slots and rows
     headroom = sum(c - u for u, c in zip(used, capacity, strict=True)) * row

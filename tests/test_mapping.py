@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import io
-
 import numpy as np
 import open3d as o3d
 import pytest
@@ -14,7 +12,7 @@ from nfslam.mapping import Mapper, NearestPoints, ReplayBuffer, sample_rays, sig
 from nfslam.mapping.sampler import BEHIND, FREE, SURFACE
 from nfslam.mesh import extract_mesh
 from nfslam.runconfig import MappingOptions, ReplayOptions
-from tests.conftest import small_scene_mapping_options
+from tests.conftest import saved_and_loaded, small_scene_mapping_options
 
 # Two copies of a small street (ground, a box, a sphere) 200 m apart: "street A" and "street B".
 STREET_B = 200.0
@@ -169,11 +167,7 @@ def test_a_saved_mapper_holds_only_its_rows_in_use_and_maps_on_identically(world
     mapper = Mapper(field, _options(iters=8, reg_weights=[0.01, 0.003, 0.001]))
     for x in (-1.0, 0.0):
         mapper.update(*_scan(world, x))
-    buffer = io.BytesIO()
-    torch.save(mapper, buffer)  # the mapper holds the field: both are in the file once
-    size = buffer.tell()
-    buffer.seek(0)
-    copy = torch.load(buffer, weights_only=False)
+    copy, size = saved_and_loaded(mapper)  # the mapper holds the field: both are in the file once
     used = field.num_corners()
     capacity = [t.shape[0] for t in field.features]
     in_use = sum(n * field.feature_dim * 4 * 2 for n in used)  # features and importance

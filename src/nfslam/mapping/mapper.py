@@ -442,21 +442,13 @@ class Mapper:
 
     # -- checkpoints ---------------------------------------------------------------------------------------
     def __getstate__(self) -> dict:
-        """Pickled (a checkpoint) with the importance weights of the rows in use only: the rest of each
-        table's capacity is zeros, so the file follows the map and not its doubling headroom."""
+        """Pickled (a checkpoint) with the importance weights of the rows in use only, so the file follows
+        the map and not its doubling headroom. The rest of each table is zeros, which `_grow_state` puts
+        back at the next update, before anything reads them."""
         state = self.__dict__.copy()
         used = self.field.num_corners()
         state["importance"] = [t[:n].clone() for t, n in zip(self.importance, used, strict=True)]
-        state["importance_capacity"] = [t.shape[0] for t in self.importance]
         return state
-
-    def __setstate__(self, state: dict) -> None:
-        trimmed = state["importance"]
-        capacity = state.pop("importance_capacity", [t.shape[0] for t in trimmed])  # an older format
-        state["importance"] = [
-            torch.cat((t, t.new_zeros((c - t.shape[0], t.shape[1])))) for t, c in zip(trimmed, capacity, strict=True)
-        ]
-        self.__dict__.update(state)
 
 
 class _SemanticBatch:
