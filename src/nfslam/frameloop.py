@@ -32,6 +32,7 @@ class FrameRecord:
     points: int = 0  # points the method used
     flags: str = ""  # e.g. "given_pose", or why a tracked pose cannot be trusted
     map_mib: float = 0.0  # the map's memory after this frame (0 for methods without a map)
+    loop_ms: float = 0.0  # loop search, verification and pose-graph optimisation
 
 
 Record = TypeVar("Record", bound=FrameRecord)
@@ -55,8 +56,9 @@ def run_frames(
         for index in frames:
             record = step(index)
             writer.add_frame(
-                record.index, record.pose, record.track_ms, record.map_ms, record.points, record.flags, record.map_mib
-            )
+                record.index, record.pose, record.track_ms, record.map_ms, record.points, record.flags, record.map_mib,
+                record.loop_ms,
+            )  # fmt: skip
             done += 1
             if on_frame is not None:
                 on_frame(record)

@@ -1,10 +1,12 @@
 """The steps of a frame, and the only place that knows their order:
 
-    load → preprocess → track → map → record
+    load → preprocess → track → map → loop closure → record
 
 Tracking is a step of its own (`Pipeline.track`): with known poses (ground truth or a pose file) it
 returns the given pose; the pose optimiser goes in the same place later. Mapping trains the field with
-that pose. Recording (the run directory) is the frame loop's (`nfslam.frameloop.run_frames`, driving
+that pose. Loop closure (`nfslam.loops.LoopCloser`) takes the tracked pose and scan and keeps a
+corrected trajectory beside the odometry; the map and the tracker stay in the odometry's frame.
+Recording (the run directory) is the frame loop's (`nfslam.frameloop.run_frames`, driving
 `Pipeline.step`), so this module knows nothing about result formats.
 """
 
@@ -24,6 +26,7 @@ from nfslam.field import NeuralField
 from nfslam.frameloop import FrameRecord
 from nfslam.geometry.crop import range_mask
 from nfslam.geometry.deskew import deskew, sweep_motion
+from nfslam.loops import LoopCloser
 from nfslam.mapping import Mapper, MapStats
 from nfslam.runconfig import RunConfig
 from nfslam.stageclock import StageClock
@@ -35,7 +38,7 @@ class FrameResult(FrameRecord):
     field's and the mapper's memory) and the mapper's report, which benchmarks read."""
 
     stats: MapStats = dataclasses.field(kw_only=True)
-    # ms per stage: load, preprocess, deskew, track_* (the odometry's) and map_* (the mapper's)
+    # ms per stage: load, preprocess, deskew, track_* (the odometry's), map_* (the mapper's) and loop_*
     stage_ms: dict[str, float] = dataclasses.field(default_factory=dict, kw_only=True)
 
 
@@ -107,14 +110,21 @@ class Pipeline:
         self.field = NeuralField.from_options(config.field, self.device, config.semantics)
         self.mapper = Mapper(self.field, config.mapping, profile=profile, semantics=config.semantics)
         self.odometry = None if poses is not None else FieldOdometry(self.field, config.tracking)
+        closing = self.odometry is not None and config.loop_closure.enabled
+        self.loops = LoopCloser(config.loop_closure) if closing else None
 
     def checkpoint_state(self, next_frame: int) -> dict:
-        """What a resumed run needs: the field, the mapper (its generators included) and the odometry."""
-        return {"next_frame": next_frame, "field": self.field, "mapper": self.mapper, "odometry": self.odometry}
+        """What a resumed run needs: the field, the mapper (its generators included), the odometry and the
+        loop closer."""
+        return {
+            "next_frame": next_frame, "field": self.field, "mapper": self.mapper, "odometry": self.odometry,
+            "loops": self.loops,
+        }  # fmt: skip
 
     def restore(self, state: dict) -> int:
         """Continue from `checkpoint_state`; returns the next frame to process."""
         self.field, self.mapper, self.odometry = state["field"], state["mapper"], state["odometry"]
+        self.loops = state.get("loops")
         return int(state["next_frame"])
 
     # -- the steps -----------------------------------------------------------------------------------------
@@ -208,7 +218,8 @@ class Pipeline:
         if self.device.type == "cuda":
             torch.cuda.synchronize(self.device)
         t2 = time.perf_counter()
-        stages = {**clock.ms, **_prefixed("track", track_ms), **_prefixed("map", stats.stage_ms)}
+        loop_ms = self.close_loops(pose, points)
+        stages = {**clock.ms, **_prefixed("track", track_ms), **_prefixed("map", stats.stage_ms), **loop_ms}
         return FrameResult(
             index=index,
             pose=pose,
@@ -218,12 +229,23 @@ class Pipeline:
             flags=flags,
             stats=stats,
             map_mib=self.map_memory_mib(),
+            loop_ms=sum(loop_ms.values()),
             stage_ms=stages,
         )
 
+    def close_loops(self, pose: np.ndarray, points: np.ndarray) -> dict[str, float]:
+        """Hand the frame to the loop closer (when on); its ms per stage (keyframe, search, verify,
+        optimise), prefixed `loop_`."""
+        if self.loops is None:
+            return {}
+        self.loops.add(pose, points)
+        return _prefixed("loop", self.loops.stage_ms)
+
     def map_memory_mib(self) -> float:
-        """MiB held by the map: the field's tables and indices and the mapper's state (replay included)."""
-        return (self.field.memory_bytes() + self.mapper.memory_bytes()) / 2**20
+        """MiB held by the map: the field's tables and indices, the mapper's state (replay included) and
+        the loop closer's keyframes."""
+        loops = 0 if self.loops is None else self.loops.memory_bytes()
+        return (self.field.memory_bytes() + self.mapper.memory_bytes() + loops) / 2**20
 
     def mesh(
         self,

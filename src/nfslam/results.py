@@ -5,8 +5,13 @@ A run lives in `results/<dataset>-<seq>-<method>[-tag]/`:
 - `poses_kitti.txt`: one 3×4 row per frame, in the frame of the dataset's own ground-truth file
   (`Sequence.to_gt_file_frame`), so `evo_ape kitti <gt file> poses_kitti.txt` works without conversion;
 - `poses_tum.txt`: the same poses with the sequence's timestamps (`t x y z qx qy qz qw`);
-- `timings.csv`: `frame,track_ms,map_ms,points,flags,map_mib`, one row per frame (`map_mib`: the map's
-  memory after the frame, 0 for methods without a map; files without the column still read);
+- `timings.csv`: `frame,track_ms,map_ms,points,flags,map_mib,loop_ms`, one row per frame (`map_mib`: the
+  map's memory after the frame, 0 for methods without a map; `loop_ms`: loop search, verification and
+  pose-graph optimisation; files without the last columns still read);
+- with loop closure: `poses_kitti.txt`/`poses_tum.txt` hold the corrected poses once the run ends (the
+  odometry's while it runs), `poses_odometry_kitti.txt`/`poses_odometry_tum.txt` the odometry's, and
+  `loops.csv` every loop candidate registered (`node,place,distance,fitness,rmse,correction,accepted,
+  weight`: accepted by verification, then kept (1) or dropped (0) as an outlier by the pose graph);
 - `run.yaml`: how to re-open the dataset (loader, absolute root, sequence, loader options, frame range
   `[start, stop)`), the method, tag, fully resolved config, package versions, status and times. A run on a
   strided view (`--frames a:b:step`) records the view: `options.frames: a:b:step`, its name
@@ -51,10 +56,17 @@ POSES_TUM = "poses_tum.txt"
 TIMINGS = "timings.csv"
 MESH = "mesh.ply"
 METRICS = "metrics.json"
-TIMING_COLUMNS = ("frame", "track_ms", "map_ms", "points", "flags", "map_mib")
+POSES_ODOMETRY_KITTI = "poses_odometry_kitti.txt"
+POSES_ODOMETRY_TUM = "poses_odometry_tum.txt"
+LOOPS = "loops.csv"
+LOOP_COLUMNS = ("node", "place", "distance", "fitness", "rmse", "correction", "accepted", "weight")
+TIMING_COLUMNS = ("frame", "track_ms", "map_ms", "points", "flags", "map_mib", "loop_ms")
 STATUSES = ("running", "complete", "interrupted", "failed")
 CHECKPOINT_FILE = "checkpoint.pt"  # nfslam.checkpoint.CHECKPOINT, named here without importing torch
-RUN_FILES = (RUN_FILE, POSES_KITTI, POSES_TUM, TIMINGS, MESH, METRICS, "ate.png", CHECKPOINT_FILE)
+RUN_FILES = (
+    RUN_FILE, POSES_KITTI, POSES_TUM, TIMINGS, MESH, METRICS, "ate.png", CHECKPOINT_FILE, POSES_ODOMETRY_KITTI,
+    POSES_ODOMETRY_TUM, LOOPS, "ate_odometry.png",
+)  # fmt: skip
 _VERSIONED = {
     "nfslam": ("nfslam",),
     "torch": ("torch",),
@@ -281,6 +293,7 @@ class RunWriter:
         points: int = 0,
         flags: str = "",
         map_mib: float = 0.0,
+        loop_ms: float = 0.0,
     ) -> None:
         """Record frame `index`'s pose (4×4 `T_world_lidar`, nfslam's LiDAR world) and its timings.
 
@@ -290,9 +303,6 @@ class RunWriter:
         Frames must come in order without gaps (`start, start+1, ...`): KITTI pose files are matched to
         the ground truth by row number (a strided view's frames are consecutive in the view).
         """
-        from evo.core.trajectory import PosePath3D, PoseTrajectory3D
-        from evo.tools import file_interface
-
         if self._closed:
             raise RuntimeError("RunWriter is closed")
         expected = self.frames[0] + self.count
@@ -303,23 +313,34 @@ class RunWriter:
         pose = np.asarray(pose, dtype=np.float64)
         if pose.shape != (4, 4) or not np.isfinite(pose).all():
             raise ValueError(f"frame {index}: pose must be a finite 4×4 matrix, got shape {pose.shape}")
-        file_pose = self.sequence.to_gt_file_frame(pose[None])[0]
         # Each line is formatted whole, then written with one call and flushed (line buffering); the three
         # lines and the count are written together, a Ctrl-C or SIGTERM acting after them.
-        kitti = io.StringIO()
-        file_interface.write_kitti_poses_file(kitti, PosePath3D(poses_se3=[file_pose]))
-        tum = io.StringIO()
-        stamp = np.array([float(self.sequence.times[index])])
-        file_interface.write_tum_trajectory_file(tum, PoseTrajectory3D(poses_se3=[file_pose], timestamps=stamp))
+        kitti, tum = pose_lines(self.sequence, pose[None], np.array([index]))
         row = io.StringIO()
         csv.writer(row, lineterminator="\n").writerow(
-            [index, f"{float(track_ms):.3f}", f"{float(map_ms):.3f}", int(points), flags, f"{float(map_mib):.3f}"]
-        )
+            [index, f"{float(track_ms):.3f}", f"{float(map_ms):.3f}", int(points), flags, f"{float(map_mib):.3f}",
+             f"{float(loop_ms):.3f}"]
+        )  # fmt: skip
         with interrupts_deferred():
-            self._kitti.write(kitti.getvalue())
-            self._tum.write(tum.getvalue())
+            self._kitti.write(kitti)
+            self._tum.write(tum)
             self._timings.write(row.getvalue())
             self.count += 1
+
+    def replace_poses(self, poses: np.ndarray) -> None:
+        """Keep the poses written so far as the odometry's (`poses_odometry_*`) and make `poses` (N, 4, 4),
+        one per frame written, the run's poses: what a run with loop closure ends with."""
+        if len(poses) != self.count:
+            raise ValueError(f"replace_poses needs {self.count} poses, got {len(poses)}")
+        with interrupts_deferred():
+            for handle in (self._kitti, self._tum):
+                handle.close()
+            write_corrected_poses(self.run_dir, self.sequence, self.frames[0], poses)
+            self._kitti = open(self.run_dir / POSES_KITTI, "a", buffering=1)  # noqa: SIM115
+            self._tum = open(self.run_dir / POSES_TUM, "a", buffering=1)  # noqa: SIM115
+
+    def write_loops(self, rows: list[tuple]) -> Path:
+        return write_loops(self.run_dir, rows)
 
     def write_mesh(self, mesh: open3d.geometry.TriangleMesh) -> Path:
         """Write `mesh.ply` atomically (`atomic_path`)."""
@@ -353,6 +374,47 @@ class RunWriter:
 
     def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: Any) -> None:
         self.close(ending_status(exc))
+
+
+def pose_lines(sequence: Sequence, poses: np.ndarray, indices: np.ndarray) -> tuple[str, str]:
+    """The KITTI and TUM lines of `poses` (nfslam's LiDAR world) of `sequence`'s frames `indices`, in the
+    frame of its ground-truth file, through evo's writers."""
+    from evo.core.trajectory import PosePath3D, PoseTrajectory3D
+    from evo.tools import file_interface
+
+    file_poses = list(sequence.to_gt_file_frame(np.asarray(poses, dtype=np.float64)))
+    kitti = io.StringIO()
+    file_interface.write_kitti_poses_file(kitti, PosePath3D(poses_se3=file_poses))
+    tum = io.StringIO()
+    stamps = np.asarray(sequence.times, dtype=np.float64)[np.asarray(indices)]
+    file_interface.write_tum_trajectory_file(tum, PoseTrajectory3D(poses_se3=file_poses, timestamps=stamps))
+    return kitti.getvalue(), tum.getvalue()
+
+
+def write_corrected_poses(run_dir: Path, sequence: Sequence, first: int, poses: np.ndarray) -> None:
+    """Make `poses` (N, 4, 4, nfslam's LiDAR world, frames `first`, `first+1`, ...) the run's pose files,
+    keeping those they replace as the odometry's (`poses_odometry_*`) unless the odometry's are there
+    already (loops closed again start from the odometry, not from an earlier correction)."""
+    poses = np.asarray(poses, dtype=np.float64)
+    if poses.ndim != 3 or poses.shape[1:] != (4, 4) or not np.isfinite(poses).all():
+        raise ValueError(f"corrected poses must be finite (N, 4, 4), got shape {poses.shape}")
+    kitti, tum = pose_lines(sequence, poses, np.arange(first, first + len(poses)))
+    run_dir = Path(run_dir)
+    for name, odometry, text in ((POSES_KITTI, POSES_ODOMETRY_KITTI, kitti), (POSES_TUM, POSES_ODOMETRY_TUM, tum)):
+        if not (run_dir / odometry).is_file():
+            atomic_write_text(run_dir / odometry, (run_dir / name).read_text())
+        atomic_write_text(run_dir / name, text)
+
+
+def write_loops(run_dir: Path, rows: list[tuple]) -> Path:
+    """`loops.csv`: one row per loop candidate registered, in `LOOP_COLUMNS` order (atomically)."""
+    out = io.StringIO()
+    writer = csv.writer(out, lineterminator="\n")
+    writer.writerow(LOOP_COLUMNS)
+    writer.writerows(rows)
+    path = Path(run_dir) / LOOPS
+    atomic_write_text(path, out.getvalue())
+    return path
 
 
 def ending_status(exc: BaseException | None) -> str:
@@ -470,10 +532,11 @@ class Run:
         return open_sequence(self.info["dataset"], self.info["root"], self.info.get("sequence"), **options)
 
     def fps(self) -> float | None:
-        """Frames per second over tracking + mapping time, or None when the run recorded no timings."""
+        """Frames per second over tracking, mapping and loop-closure time, or None when the run recorded no timings."""
         if not self.timings or "track_ms" not in self.timings:
             return None
-        total_ms = float(np.sum(self.timings["track_ms"]) + np.sum(self.timings["map_ms"]))
+        t = self.timings
+        total_ms = float(np.sum(t["track_ms"]) + np.sum(t["map_ms"]) + np.sum(t.get("loop_ms", 0.0)))
         if total_ms <= 0:
             return None
         return len(self.timings["track_ms"]) / (total_ms / 1000.0)
@@ -491,7 +554,7 @@ def _read_timings(run_dir: Path) -> dict[str, np.ndarray]:
     if not rows:
         return {}
     header = rows[0]
-    if tuple(header) not in (TIMING_COLUMNS, TIMING_COLUMNS[:-1]):  # runs written before map_mib existed
+    if tuple(header) not in (TIMING_COLUMNS, TIMING_COLUMNS[:-1], TIMING_COLUMNS[:-2]):  # older runs
         raise InputError(path, f"header is {','.join(header)}, expected {','.join(TIMING_COLUMNS)}")
     # a killed run may leave a partial last line; an old run resumed since has rows one column longer
     body = [r[: len(header)] for r in rows[1:] if len(r) >= len(header)]
@@ -504,6 +567,7 @@ def _read_timings(run_dir: Path) -> dict[str, np.ndarray]:
             "points": np.array(cols[3], dtype=np.int64),
             "flags": np.array(cols[4], dtype=str),
             "map_mib": np.array(cols[5] if len(cols) > 5 else [0.0] * len(cols[0]), dtype=np.float64),
+            "loop_ms": np.array(cols[6] if len(cols) > 6 else [0.0] * len(cols[0]), dtype=np.float64),
         }
     except ValueError as exc:
         raise InputError(path, f"unreadable row: {exc}") from None

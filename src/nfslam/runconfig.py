@@ -2,7 +2,7 @@
 
 Sections: `dataset` (loader options), `preprocess` (what every method, ours and the baselines, does to a
 scan before using it), `field` (the neural map) and `mapping` (its training), and `device`. Later sections
-(`tracking`) hang off the same tree so that `run.yaml` records everything a run depended on.
+(`tracking`, `loop_closure`) hang off the same tree so that `run.yaml` records everything a run depended on.
 """
 
 from __future__ import annotations
@@ -15,6 +15,7 @@ from typing import Any, Literal
 
 from nfslam.config import from_dict, load_yaml, merge, to_dict
 from nfslam.errors import InputError
+from nfslam.loops.options import LoopOptions
 from nfslam.tracking.options import TrackingOptions
 
 # The presets' package: the build maps the repository's top-level `configs/` onto it (pyproject.toml), so
@@ -204,6 +205,7 @@ class RunConfig:
     field: FieldOptions = dataclasses.field(default_factory=FieldOptions)
     mapping: MappingOptions = dataclasses.field(default_factory=MappingOptions)
     tracking: TrackingOptions = dataclasses.field(default_factory=TrackingOptions)
+    loop_closure: LoopOptions = dataclasses.field(default_factory=LoopOptions)
     semantics: SemanticOptions = dataclasses.field(default_factory=SemanticOptions)
     mesh: MeshOptions = dataclasses.field(default_factory=MeshOptions)
     device: str = "cpu"  # torch device for the field and the mapper: cpu, cuda, cuda:1, ...

@@ -31,6 +31,7 @@ class RunOutcome:
     checkpoint_ms: float = 0.0  # writing checkpoints, all of them
     checkpoints: int = 0  # how many were written
     checkpoint_bytes: int = 0  # the size of the last one
+    loops: int = 0  # loop constraints accepted
     mesh_path: Path | None = None
     labels_path: Path | None = None  # mesh_labels.npy (semantics on)
     triangles: int = 0
@@ -75,7 +76,7 @@ def run_pipeline(
 
     def after_frame(result: FrameResult) -> None:
         outcome.frames_done += 1
-        outcome.step_ms.append(result.track_ms + result.map_ms)
+        outcome.step_ms.append(result.track_ms + result.map_ms + result.loop_ms)
         outcome.flagged += result.flags not in ("", "given_pose")
         if on_frame is not None:
             on_frame(result)
@@ -88,6 +89,8 @@ def run_pipeline(
             outcome.checkpoint_bytes = (run_dir / CHECKPOINT).stat().st_size
 
     def finish() -> None:
+        if pipeline.loops is not None:
+            _write_loops(outcome, writer, start)
         if mesh:
             _write_mesh(outcome, writer, mesh_resolution, mesh_levels, color_by_level)
 
@@ -96,6 +99,16 @@ def run_pipeline(
     (run_dir / CHECKPOINT).unlink(missing_ok=True)  # a finished run needs no resume point
     outcome.wall_s = time.perf_counter() - t0
     return outcome
+
+
+def _write_loops(outcome: RunOutcome, writer: RunWriter, start: int) -> None:
+    """The corrected poses as the run's (the odometry's kept beside) and loops.csv, in frame numbers."""
+    from nfslam.loops.replay import loop_rows
+
+    closer = outcome.pipeline.loops
+    writer.replace_poses(closer.poses())
+    writer.write_loops(loop_rows(closer, start))
+    outcome.loops = len(closer.loops)
 
 
 def _write_mesh(

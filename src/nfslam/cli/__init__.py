@@ -43,6 +43,7 @@ def _root(
 from nfslam.cli import compare as _compare  # noqa: E402,F401
 from nfslam.cli import data as _data  # noqa: E402,F401
 from nfslam.cli import evaluate as _evaluate  # noqa: E402,F401
+from nfslam.cli import loops as _loops  # noqa: E402,F401
 from nfslam.cli import run as _run  # noqa: E402,F401
 from nfslam.cli import simulate as _simulate  # noqa: E402,F401
 

@@ -146,6 +146,14 @@ SemanticsOpt = Annotated[
         "by class and mesh_labels.npy written. Overrides config key semantics.enabled.",
     ),
 ]
+LoopClosureOpt = Annotated[
+    bool | None,
+    typer.Option(
+        "--loop-closure/--no-loop-closure",
+        help="Close loops where the route returns: poses_kitti.txt holds the corrected poses, "
+        "poses_odometry_kitti.txt the tracker's, loops.csv the loops. Overrides config key loop_closure.enabled.",
+    ),
+]
 SemanticEncodingOpt = Annotated[
     str | None,
     typer.Option("--semantic-encoding", help="onehot or embedding. Overrides config key semantics.encoding."),

@@ -30,6 +30,7 @@ from nfslam.cli.options import (
     GtPosesOpt,
     ItersOpt,
     LevelsOpt,
+    LoopClosureOpt,
     LossOpt,
     MaxRangeOpt,
     MeshLevelsOpt,
@@ -102,6 +103,7 @@ def run(
     min_range: MinRangeOpt = None,
     max_range: MaxRangeOpt = None,
     semantics: SemanticsOpt = None,
+    loop_closure: LoopClosureOpt = None,
     semantic_encoding: SemanticEncodingOpt = None,
     pose_source: PoseSourceOpt = None,
     vertical_correction: VerticalCorrectionOpt = None,
@@ -118,7 +120,7 @@ def run(
         mapping__batch_size=batch_size, mapping__voxel_size=voxel_size, mapping__loss=loss,
         mapping__replay__enabled=replay, preprocess__min_range=min_range, preprocess__max_range=max_range,
         dataset__pose_source=pose_source, dataset__vertical_correction=vertical_correction,
-        semantics__enabled=semantics, semantics__encoding=semantic_encoding,
+        semantics__enabled=semantics, semantics__encoding=semantic_encoding, loop_closure__enabled=loop_closure,
     )  # fmt: skip
     request = RunRequest(
         dataset=dataset, root=root, seq=seq, poses=poses, config=config, frames=frames, output=output, tag=tag,
@@ -180,9 +182,12 @@ def _summary(prepared: PreparedRun, outcome: RunOutcome) -> Table:
     table.add_row("frames", f"{outcome.frames_done} ({frames_label(sequence, prepared.span)}){resumed}")
     if outcome.step_ms:
         mean = sum(outcome.step_ms) / len(outcome.step_ms)
-        table.add_row("time per frame", f"{mean:.0f} ms ({1000.0 / mean:.2f} fps), track + map")
+        table.add_row("time per frame", f"{mean:.0f} ms ({1000.0 / mean:.2f} fps), track + map + loops")
     if prepared.known is None:
         table.add_row("tracking fall-backs", f"{outcome.flagged} frames (flagged in timings.csv)")
+    if pipeline.loops is not None:
+        checks = len(pipeline.loops.checks)
+        table.add_row("loop closures", f"{outcome.loops} accepted of {checks} candidates registered (loops.csv)")
     table.add_row("wall time", f"{outcome.wall_s:.1f} s")
     table.add_row("voxels per level", " / ".join(f"{v:,}" for v in field.num_voxels()) + " (coarse → fine)")
     table.add_row("map memory", f"{pipeline.map_memory_mib():.1f} MiB")

@@ -30,7 +30,7 @@ from nfslam.datasets.base import span_text
 from nfslam.datasets.posefile import read_poses
 from nfslam.errors import InputError
 from nfslam.evaluation.drift import DriftResult, kitti_drift
-from nfslam.results import POSES_KITTI, POSES_TUM, Run
+from nfslam.results import POSES_KITTI, POSES_ODOMETRY_KITTI, POSES_ODOMETRY_TUM, POSES_TUM, Run
 
 ALIGNMENTS = ("se3", "sim3", "origin", "none")
 DRIFT_MIN_PATH_M = 100.0  # the shortest KITTI segment; below it no drift segment fits
@@ -53,6 +53,7 @@ class TrajectoryPair:
     stamps: np.ndarray | None = None
     fps: float | None = None
     notes: list[str] = field(default_factory=list)
+    metrics_key: str = "ate"  # where metrics.json keeps the result: "ate", or "ate_odometry" beside it
 
 
 @dataclass
@@ -272,9 +273,15 @@ def _rows_text(rows: range) -> str:
 
 
 def pair_from_run(
-    run: Run, gt_file: Path | None = None, fmt: str = "auto", allow_partial: bool = False, max_diff: float = 0.01
+    run: Run,
+    gt_file: Path | None = None,
+    fmt: str = "auto",
+    allow_partial: bool = False,
+    max_diff: float = 0.01,
+    odometry: bool = False,
 ) -> TrajectoryPair:
-    """A run directory against its dataset's ground truth (or `gt_file`), restricted to its frame range."""
+    """A run directory against its dataset's ground truth (or `gt_file`), restricted to its frame range;
+    with `odometry`, the odometry's poses of a run that closed loops (`poses_odometry_*`) instead."""
     if gt_file is None:
         seq = run.sequence()
         if seq.gt_pose_file is None:
@@ -285,16 +292,18 @@ def pair_from_run(
     gt_file = Path(gt_file)
     gt, gt_stamps = read_poses(gt_file, fmt)
     rows = run.rows
-    est_file = run.run_dir / POSES_KITTI
+    kitti_name, tum_name = (POSES_ODOMETRY_KITTI, POSES_ODOMETRY_TUM) if odometry else (POSES_KITTI, POSES_TUM)
+    est_file = run.run_dir / kitti_name
+    poses = read_poses(est_file, "kitti")[0] if odometry else run.poses
     stamps = None
     if gt_stamps is None:
         what = ""
         if len(rows) and len(gt) > rows[-1] and rows != range(len(gt)):
             gt = gt[np.asarray(rows)]  # a ground truth for the whole sequence: take the run's rows
             what = f" for the run's frames {_rows_text(rows)}"
-        gt, est, notes = _match_counts(gt, run.poses, gt_file, est_file, allow_partial, what)
+        gt, est, notes = _match_counts(gt, poses, gt_file, est_file, allow_partial, what)
     else:
-        est_file = run.run_dir / POSES_TUM
+        est_file = run.run_dir / tum_name
         est, est_stamps = read_poses(est_file, "tum")
         if est_stamps is None:  # pragma: no cover - read_poses(…, "tum") always gives stamps
             raise InputError(est_file, "has no timestamps")
@@ -305,8 +314,8 @@ def pair_from_run(
     return TrajectoryPair(
         gt=gt,
         est=est,
-        name=run.name,
-        method=run.method,
+        name=f"{run.name} (odometry)" if odometry else run.name,
+        method=f"{run.method} (odometry)" if odometry else run.method,
         dataset=_dataset_label(run.info),
         sequence=_sequence_label(run.info),
         gt_file=gt_file,
@@ -315,6 +324,7 @@ def pair_from_run(
         stamps=stamps,
         fps=run.fps(),
         notes=notes,
+        metrics_key="ate_odometry" if odometry else "ate",
     )
 
 

@@ -13,7 +13,7 @@ from pathlib import Path
 
 from nfslam.errors import InputError
 from nfslam.evaluation.ate import ALIGNMENTS, AteResult, TrajectoryPair, evaluate_pair, pair_from_files, pair_from_run
-from nfslam.results import Run, runs_in, write_metrics
+from nfslam.results import POSES_ODOMETRY_KITTI, Run, runs_in, write_metrics
 
 POSE_FORMATS = ("auto", "kitti", "tum")
 
@@ -56,7 +56,7 @@ def evaluate_trajectories(
         for text in pair.notes:
             note(f"{pair.name}: {text}")
         if pair.run_dir is not None and request.save:
-            write_metrics(pair.run_dir, "ate", result.as_dict())
+            write_metrics(pair.run_dir, pair.metrics_key, result.as_dict())
         if request.plot:
             from nfslam.evaluation.plots import plot_ate
 
@@ -66,7 +66,7 @@ def evaluate_trajectories(
 
 def trajectory_pairs(paths: list[Path], request: AteRequest) -> list[TrajectoryPair]:
     """Each pose file against `request.gt`, each run directory (of a folder, searched recursively) against
-    its dataset's ground truth or `request.gt`."""
+    its dataset's ground truth or `request.gt`; a run that closed loops also with its odometry's poses."""
     r = request
     pairs = []
     for path in paths:
@@ -78,7 +78,10 @@ def trajectory_pairs(paths: list[Path], request: AteRequest) -> list[TrajectoryP
         if not path.exists():
             raise InputError(path, "does not exist")
         for run_dir in runs_in(path):
-            pairs.append(pair_from_run(Run.load(run_dir), r.gt, r.fmt, r.allow_partial, r.max_diff))
+            run = Run.load(run_dir)
+            pairs.append(pair_from_run(run, r.gt, r.fmt, r.allow_partial, r.max_diff))
+            if (run_dir / POSES_ODOMETRY_KITTI).is_file():
+                pairs.append(pair_from_run(run, r.gt, r.fmt, r.allow_partial, r.max_diff, odometry=True))
     return pairs
 
 
@@ -86,5 +89,6 @@ def plot_path(pair: TrajectoryPair, plot_dir: Path | None) -> Path:
     """Where a pair's ate.png goes: its run directory (or `<run>_ate.png` in `plot_dir`); for a pose file
     `<stem>_ate.png` in `plot_dir` or the current folder."""
     if pair.run_dir is not None:
-        return (plot_dir / f"{pair.name}_ate.png") if plot_dir else pair.run_dir / "ate.png"
+        stem = "ate" if pair.metrics_key == "ate" else pair.metrics_key
+        return (plot_dir / f"{pair.run_dir.name}_{stem}.png") if plot_dir else pair.run_dir / f"{stem}.png"
     return (plot_dir or Path.cwd()) / f"{Path(pair.name).stem}_ate.png"

@@ -1,0 +1,165 @@
+"""Loop closure: the pose graph on a known answer, and the loop closer on real ray-cast scans of routes
+that return (a lap) and that only come near (a U-turn onto a parallel street), with drifting odometry."""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from nfslam.datasets import open_sequence
+from nfslam.evaluation.ate import TrajectoryPair, evaluate_pair
+from nfslam.geometry.crop import range_mask
+from nfslam.loops import LoopCloser, LoopConstraint, LoopOptions
+from nfslam.loops.posegraph import optimise
+from nfslam.results import Run
+from tests.conftest import run_cli
+from tests.loop_routes import drifting, lap_xy, u_turn_xy, write_route
+
+
+def _simulated(root: Path, xy: np.ndarray) -> Path:
+    route = write_route(root / "route.txt", xy)
+    out = root / "sim"
+    result = run_cli("simulate", out, "--trajectory", route, "--seed", "3")
+    assert result.returncode == 0, result.stderr
+    return out
+
+
+@pytest.fixture(scope="module")
+def lap(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return _simulated(tmp_path_factory.mktemp("lap"), lap_xy())
+
+
+@pytest.fixture(scope="module")
+def u_turn(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return _simulated(tmp_path_factory.mktemp("uturn"), u_turn_xy())
+
+
+def _close(root: Path, odometry: np.ndarray, options: LoopOptions) -> LoopCloser:
+    seq = open_sequence("kitti", root, "00")
+    closer = LoopCloser(options)
+    for i in range(len(seq)):
+        points = seq[i].points
+        closer.add(odometry[i], points[range_mask(points, 1.5, 80.0)])
+    return closer
+
+
+def _ate(est: np.ndarray, gt: np.ndarray) -> float:
+    """ATE (SE(3)-aligned RMSE, evo's metric through nfslam's evaluation)."""
+    return evaluate_pair(TrajectoryPair(gt=gt, est=est, name="lap", method="odometry")).ate["rmse"]
+
+
+def _square(sides: int = 4, per_side: int = 10, step: float = 2.0) -> np.ndarray:
+    """Poses around a square, `per_side` steps of `step` metres per side."""
+    poses = []
+    position = np.zeros(2)
+    for i in range(sides * per_side):
+        yaw = np.pi / 2 * (i // per_side)
+        T = np.eye(4)
+        T[:2, :2] = [[np.cos(yaw), -np.sin(yaw)], [np.sin(yaw), np.cos(yaw)]]
+        T[:2, 3] = position
+        poses.append(T)
+        position = position + T[:2, 0] * step
+    return np.stack(poses)
+
+
+def _end_error(poses: np.ndarray, truth: np.ndarray) -> float:
+    return float(np.linalg.norm(poses[-1, :3, 3] - truth[-1, :3, 3]))
+
+
+def test_the_pose_graph_closes_a_square_and_drops_a_wrong_loop() -> None:
+    """A 40-pose square whose odometry turns 0.05° too much and moves 1 % too far per step: exact loop
+    constraints from the last poses to the first take back nearly half of the last pose's drift (the
+    loops' and the odometry's sigmas share it); a wrong constraint (5 m off) among them is given weight 0
+    and changes nothing."""
+    truth = _square()
+    odometry = drifting(truth, 0.05, 1.01)
+    options = LoopOptions()
+    good = [LoopConstraint(place=k, node=39 - k, relative=np.linalg.inv(truth[k]) @ truth[39 - k]) for k in (0, 1)]
+    corrected, weights = optimise(odometry, good, odometry, options)
+    assert weights.tolist() == [1.0, 1.0]
+    assert _end_error(odometry, truth) > 0.3
+    assert _end_error(corrected, truth) < 0.6 * _end_error(odometry, truth)
+    wrong_rel = np.linalg.inv(truth[2]) @ truth[37]
+    wrong_rel[:3, 3] += [5.0, 0.0, 0.0]
+    with_wrong, weights = optimise(odometry, [*good, LoopConstraint(2, 37, wrong_rel)], odometry, options)
+    assert weights.tolist() == [1.0, 1.0, 0.0]
+    np.testing.assert_allclose(with_wrong, corrected, atol=1e-3)
+
+
+def test_a_lap_closes_its_loop_and_the_trajectory_follows(lap: Path) -> None:
+    seq = open_sequence("kitti", lap, "00")
+    gt = np.asarray(seq.gt_poses)
+    odometry = drifting(gt, 0.05, 1.01)
+    closer = _close(lap, odometry, LoopOptions())
+    accepted = [c for c in closer.checks if c.accepted]
+    assert accepted, [vars(c) for c in closer.checks]
+    assert not _wrong(closer, gt, 0.2)  # each constraint is right: the true relative pose within 0.2 m
+    before, after = _ate(odometry, gt), _ate(closer.poses(), gt)
+    assert after < before / 3, (before, after)
+
+
+def _wrong(closer: LoopCloser, gt: np.ndarray, tolerance: float = 0.3) -> list[int]:
+    """Nodes of accepted constraints farther than `tolerance` (m) from the true relative pose."""
+    out = []
+    for loop in closer.loops:
+        truth = np.linalg.inv(gt[loop.place]) @ gt[loop.node]
+        if np.linalg.norm(loop.relative[:3, 3] - truth[:3, 3]) > tolerance:
+            out.append(loop.node)
+    return out
+
+
+def test_places_proposed_beside_the_route_give_no_wrong_loop(u_turn: Path) -> None:
+    """The way back runs 32 m beside the way out, and the odometry drifts so far (12 %) that it puts the
+    way back onto the way out, where the street beside looks alike. With a search radius wide enough to
+    propose places at every check, registration accepts no wrong constraint."""
+    seq = open_sequence("kitti", u_turn, "00")
+    gt = np.asarray(seq.gt_poses)
+    closer = _close(u_turn, drifting(gt, 0.1, 1.03), LoopOptions(search_radius=40.0, max_radius=40.0))
+    assert len(closer.checks) >= 10  # places were proposed, some 4 m from where they are ...
+    assert not _wrong(closer, gt), [vars(c) for c in closer.checks if c.accepted]  # ... none accepted wrongly
+
+
+@pytest.fixture(scope="module")
+def lap_run(lap: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """SLAM on the lap with loop closure (on by default): the kitti preset, with a third of its mapping
+    iterations (this checks the run's loop closure, not the tracker's accuracy)."""
+    out = tmp_path_factory.mktemp("laprun")
+    args = ("run", "--dataset", "kitti", "--root", lap, "--seq", "00", "-c", "kitti", "--iters", "10")
+    result = run_cli(*args, "--output", out)
+    assert result.returncode == 0, result.stderr
+    (run_dir,) = out.iterdir()
+    return run_dir
+
+
+def test_slam_on_the_lap_writes_both_trajectories_and_its_loops(lap_run: Path) -> None:
+    run = Run.load(lap_run)
+    with open(lap_run / "loops.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert rows and any(r["accepted"] == "1" for r in rows), rows
+    assert all(int(r["node"]) - int(r["place"]) > 30 for r in rows)  # places travelled 40 m ago, 1 m per frame
+    assert "loop_ms" in run.timings and run.timings["loop_ms"].sum() > 0
+    result = run_cli("eval-ate", lap_run, "--csv")
+    assert result.returncode == 0, result.stderr
+    table = {r["method"]: float(r["ate_m"]) for r in csv.DictReader(io.StringIO(result.stdout))}
+    closed, odometry_ate = table["nfslam"], table["nfslam (odometry)"]
+    assert closed <= odometry_ate + 1e-3, table
+    metrics = json.loads((lap_run / "metrics.json").read_text())
+    assert {"ate", "ate_odometry"} <= set(metrics)
+
+
+def test_close_loops_on_a_finished_run_replays_what_the_run_did(lap_run: Path, tmp_path: Path) -> None:
+    """`nfslam close-loops` starts from the odometry kept beside the poses; on a run whose scans need no
+    deskew it reproduces the run's own loops and corrected poses."""
+    copy = tmp_path / "copy"
+    shutil.copytree(lap_run, copy)
+    online = Run.load(copy).poses
+    result = run_cli("close-loops", copy)
+    assert result.returncode == 0, result.stderr
+    np.testing.assert_allclose(Run.load(copy).poses, online, atol=1e-6)
+    assert (copy / "loops.csv").read_text() == (lap_run / "loops.csv").read_text()
