@@ -280,6 +280,29 @@ def rows_sequences(docs: dict[str, dict]) -> list[tuple[str, str, str, str]]:
     return rows
 
 
+def rows_loops(docs: dict[str, dict]) -> list[tuple[str, str, str, str]]:
+    doc = docs.get("loops")
+    if doc is None:
+        return []
+    rows = []
+    for r in doc.get("records", []):
+        parts = []
+        for m, f in r["methods"].items():
+            parts.append(
+                f"{METHOD_NAMES.get(m, m)} {f['ate_odometry_m']:.3f} → {f['ate_closed_m']:.3f} m "
+                f"({f['accepted']} loops, {f['false']} false)"
+            )
+        cost = r["methods"].get("nfslam") or next(iter(r["methods"].values()))
+        share = 100.0 * cost["loop_ms_per_frame"] / max(cost["run_ms_per_frame"], 1e-9)
+        result = (
+            "ATE odometry → with loop closure: " + ", ".join(parts)
+            + f"; loop closer {cost['loop_ms_per_frame']:.1f} ms per frame ({share:.1f} % of nfslam's frame time)"
+        )  # fmt: skip
+        what = f"loop closure (`nfslam close-loops`) on simulated KITTI {r['seq']}: {r['frames']} frames"
+        rows.append((what, result, machine_of(doc), f"`python eval/bench_loops.py --seqs {r['seq']}`"))
+    return rows
+
+
 def rows_mapping_table(docs: dict[str, dict]) -> list[tuple[str, str, str, str]]:
     doc = docs.get("mapping_table")
     if doc is None:
@@ -320,7 +343,7 @@ def rows_profile(docs: dict[str, dict]) -> list[tuple[str, str, str, str]]:
 
 def headline(docs: dict[str, dict]) -> list[str]:
     rows = rows_kitti_tiny(docs) + rows_profile(docs) + rows_motion(docs) + rows_sequences(docs)
-    rows += rows_mapping_table(docs)
+    rows += rows_loops(docs) + rows_mapping_table(docs)
     lines = ["| benchmark | figures | measured on | command |", "|---|---|---|---|"]
     lines += ["| " + " | ".join(cell.replace("|", "\\|") for cell in row) + " |" for row in rows]
     if not rows:

@@ -155,9 +155,23 @@ def write_more_results(folder: Path) -> None:
             "map_points": 18484.0, "samples": 51087.0, "voxels": [27392, 91274, 286920], "map_mib": 65.0,
             "flagged": 0, "checkpoints": 2, "checkpoint_mib": 150.0, "peak_rss_mib": 700.0}},
     )  # fmt: skip
+    figures = {"ate_odometry_m": 0.3834, "ate_closed_m": 0.3012, "checks": 118, "accepted": 118, "kept": 117,
+               "false": 0, "loop_ms_per_frame": 16.5, "run_ms_per_frame": 1100.0, "keyframes": 937,
+               "keyframe_mib": 49.0}  # fmt: skip
+    loops = provenance(
+        "loops",
+        false_loop_m=0.5,
+        records=[
+            {
+                "seq": "05",
+                "frames": 2761,
+                "methods": {"nfslam": figures, "kiss-icp": {**figures, "ate_closed_m": 0.065}},
+            }
+        ],
+    )
     docs = {"mapping": mapping, "semantics": semantics, "tracking": tracking, "tracking_speed": tracking_speed,
             "mesh_eval": mesh_eval, "mesh_misses": mesh_misses, "mapping_table": mapping_table,
-            "profile": profile}  # fmt: skip
+            "profile": profile, "loops": loops}  # fmt: skip
     for name, doc in docs.items():
         (folder / f"{name}.json").write_text(json.dumps(doc))
 
@@ -200,10 +214,23 @@ def test_every_benchmark_script_renders_its_results_file(tmp_path):
     readme, report = render_report.render(tmp_path / "results", README, ROOT / "eval")
     assert "## Benchmarks without a results file" not in report  # every eval/ script has a results file here
     assert "eval/provenance.py" not in report  # a helper, not a benchmark
-    sections = ("## Mapping", "### speed", "### memory", "### quality", "### masks", "### exact",
-                "## Semantic mapping's memory", "## Tracking bias", "## Tracking speed: point order",
-                "## eval-mesh speed", "## Where a mesh misses the observed ground truth",
-                "## Mapping table", "## Whole-loop profile")  # fmt: skip
+    sections = (
+        "## Mapping",
+        "### speed",
+        "### memory",
+        "### quality",
+        "### masks",
+        "### exact",
+        "## Semantic mapping's memory",
+        "## Tracking bias",
+        "## Tracking speed: point order",
+        "## eval-mesh speed",
+        "## Where a mesh misses the observed ground truth",
+        "## Mapping table",
+        "## Whole-loop profile",
+        "## Loop closure on full-length simulated KITTI sequences",
+    )
+    # fmt: skip
     for text in sections:
         assert f"\n{text}\n" in report, text
     assert "| **track** | 280.0 |" in report and "| 27392 / 91274 / 286920 |" in report
@@ -216,7 +243,7 @@ def test_every_benchmark_script_renders_its_results_file(tmp_path):
     assert headline in readme
     assert "(No renderer for this results file" not in report
     benchmarks = ("mapping", "semantics", "tracking", "tracking_speed", "mesh_eval", "mesh_misses", "mapping_table",
-                  "profile")  # fmt: skip
+                  "profile", "loops")  # fmt: skip
     for benchmark in benchmarks:
         assert f"- results file: `eval/results/{benchmark}.json`" in report
         assert f"- commit: `{benchmark}-commit`, 2030-01-04T00:00:00+00:00" in report
@@ -232,7 +259,10 @@ def test_every_benchmark_script_renders_its_results_file(tmp_path):
         "| nfslam | 3.50 | 9.26 | 6.38 | 10.49 | 80.54 | 211.0 | 219.3 |",
         "| TSDF (GT) | – | – | – | – | – | 44.6 | 62.7 |",
         "on the simulated `tiny` preset, frames all | C-L1 / F-score: nfslam 6.4 cm / 80.5 % |",  # headline row
+        "| 05 | 2761 | nfslam | 0.383 | 0.301 | 118 | 118 | 117 | 0 | 16.5 | 1100 | 49 |",
     )  # fmt: skip
+    assert "nfslam 0.383 → 0.301 m (118 loops, 0 false), KISS-ICP 0.383 → 0.065 m" in readme
+    assert "loop closer 16.5 ms per frame (1.5 % of nfslam's frame time)" in readme
     for text in figures:
         assert text in report, text
     assert "/tmp" not in report

@@ -29,7 +29,10 @@ def _write_gt_run(run_dir: Path, seq, frames=None, **kwargs) -> Path:
     start, stop = frames or (0, len(seq))
     with RunWriter(run_dir, seq, "gt", {"mapping": {"iters": 50}, "path": Path("/x")}, frames=frames, **kwargs) as w:
         for i in range(start, stop):
-            w.add_frame(i, seq.gt_poses[i], track_ms=10.0, map_ms=30.0, points=1000 + i, flags="ok", map_mib=0.5 * i)
+            w.add_frame(
+                i, seq.gt_poses[i], track_ms=10.0, map_ms=25.0, points=1000 + i, flags="ok", map_mib=0.5 * i,
+                loop_ms=5.0,
+            )  # fmt: skip
     return run_dir
 
 
@@ -50,7 +53,7 @@ def test_frame_contract_and_files(tmp_path: Path, seq, kitti_tiny: Path) -> None
     np.testing.assert_allclose(tum, official, atol=1e-6)
 
     header = (run_dir / "timings.csv").read_text().splitlines()[0]
-    assert header == "frame,track_ms,map_ms,points,flags,map_mib"
+    assert header == "frame,track_ms,map_ms,points,flags,map_mib,loop_ms"
 
     info = yaml.safe_load((run_dir / "run.yaml").read_text())
     assert info["status"] == "complete" and info["frames_done"] == len(seq)
@@ -64,7 +67,7 @@ def test_frame_contract_and_files(tmp_path: Path, seq, kitti_tiny: Path) -> None
     run = Run.load(run_dir)
     assert run.method == "gt" and run.poses.shape == (len(seq), 4, 4)
     assert run.timings["points"][3] == 1003 and run.timings["flags"][0] == "ok"
-    assert run.fps() == pytest.approx(25.0)  # 40 ms per frame
+    assert run.fps() == pytest.approx(25.0)  # 40 ms per frame: track, map and loop closure
     assert run.timings["map_mib"][4] == pytest.approx(2.0)
     reopened = run.sequence()
     assert reopened.name == seq.name and reopened.gt_pose_file == seq.gt_pose_file
@@ -162,10 +165,13 @@ def test_run_load_errors(tmp_path: Path) -> None:
 
 
 def test_timings_without_map_memory_still_read(tmp_path: Path, seq) -> None:
-    """A run directory written before timings.csv had its map_mib column reads, the column as zeros."""
-    run_dir = _write_gt_run(tmp_path / "old", seq)
-    path = run_dir / "timings.csv"
-    rows = [",".join(line.split(",")[:5]) for line in path.read_text().splitlines()]
-    path.write_text("\n".join(rows) + "\n")
-    run = Run.load(run_dir)
-    assert run.timings["points"][3] == 1003 and not run.timings["map_mib"].any()
+    """Run directories written before timings.csv had its map_mib or its loop_ms column read, the missing
+    columns as zeros."""
+    for columns in (5, 6):
+        run_dir = _write_gt_run(tmp_path / f"old{columns}", seq)
+        path = run_dir / "timings.csv"
+        rows = [",".join(line.split(",")[:columns]) for line in path.read_text().splitlines()]
+        path.write_text("\n".join(rows) + "\n")
+        run = Run.load(run_dir)
+        assert run.timings["points"][3] == 1003 and not run.timings["loop_ms"].any()
+        assert run.timings["map_mib"].any() == (columns == 6)

@@ -23,6 +23,7 @@ class ReplaySummary:
     checks: int
     loops: int
     loop_ms: float  # per frame, mean
+    closer: LoopCloser  # its loops and checks, for a benchmark to measure
 
 
 def loop_rows(closer: LoopCloser, first: int) -> list[tuple]:
@@ -71,4 +72,4 @@ def close_run_loops(
     write_corrected_poses(run.run_dir, sequence, first, closer.poses())
     write_loops(run.run_dir, loop_rows(closer, first))
     n = len(odometry)
-    return ReplaySummary(run.run_dir, n, len(closer.checks), len(closer.loops), total / max(n, 1))
+    return ReplaySummary(run.run_dir, n, len(closer.checks), len(closer.loops), total / max(n, 1), closer)
