@@ -339,9 +339,6 @@ class RunWriter:
             self._kitti = open(self.run_dir / POSES_KITTI, "a", buffering=1)  # noqa: SIM115
             self._tum = open(self.run_dir / POSES_TUM, "a", buffering=1)  # noqa: SIM115
 
-    def write_loops(self, rows: list[tuple]) -> Path:
-        return write_loops(self.run_dir, rows)
-
     def write_mesh(self, mesh: open3d.geometry.TriangleMesh) -> Path:
         """Write `mesh.ply` atomically (`atomic_path`)."""
         import open3d as o3d
@@ -536,7 +533,7 @@ class Run:
         if not self.timings or "track_ms" not in self.timings:
             return None
         t = self.timings
-        total_ms = float(np.sum(t["track_ms"]) + np.sum(t["map_ms"]) + np.sum(t.get("loop_ms", 0.0)))
+        total_ms = float(np.sum(t["track_ms"]) + np.sum(t["map_ms"]) + np.sum(t["loop_ms"]))
         if total_ms <= 0:
             return None
         return len(self.timings["track_ms"]) / (total_ms / 1000.0)

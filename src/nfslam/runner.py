@@ -104,10 +104,11 @@ def run_pipeline(
 def _write_loops(outcome: RunOutcome, writer: RunWriter, start: int) -> None:
     """The corrected poses as the run's (the odometry's kept beside) and loops.csv, in frame numbers."""
     from nfslam.loops.replay import loop_rows
+    from nfslam.results import write_loops
 
     closer = outcome.pipeline.loops
     writer.replace_poses(closer.poses())
-    writer.write_loops(loop_rows(closer, start))
+    write_loops(writer.run_dir, loop_rows(closer, start))
     outcome.loops = len(closer.loops)
 
 

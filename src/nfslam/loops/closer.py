@@ -75,12 +75,13 @@ class LoopCloser:
 
     def _check(self, node: int, points: np.ndarray) -> LoopCheck | None:
         t = time.perf_counter()
-        place = self._candidate(node)
+        poses = self.poses()
+        place = self._candidate(node, poses)
         self.stage_ms["search"] = (time.perf_counter() - t) * 1000.0
         if place is None:
             return None
         t = time.perf_counter()
-        check, relative = self._verify(node, place, points)
+        check, relative = self._verify(node, place, points, poses)
         self.checks.append(check)
         self.stage_ms["verify"] = (time.perf_counter() - t) * 1000.0
         if check.accepted:
@@ -91,9 +92,10 @@ class LoopCloser:
         return check
 
     # -- the steps -------------------------------------------------------------------------------------
-    def _candidate(self, node: int) -> int | None:
-        """The keyframe nearest the corrected pose among places travelled `min_travel` ago and within
-        the search radius (which grows with the distance travelled since), or None."""
+    def _candidate(self, node: int, poses: np.ndarray) -> int | None:
+        """The keyframe nearest the corrected pose (of `poses`, every node's) among places travelled
+        `min_travel` ago and within the search radius (which grows with the distance travelled since), or
+        None."""
         o = self.options
         nodes = self.keyframes.node_array()
         travelled = np.asarray(self.travelled)
@@ -102,7 +104,6 @@ class LoopCloser:
         if not old.any():
             return None
         nodes, since = nodes[old], since[old]
-        poses = self.poses()
         distance = np.linalg.norm(poses[nodes, :3, 3] - poses[node, :3, 3], axis=1)
         radius = np.minimum(o.max_radius, o.search_radius + o.drift_ratio * since)
         inside = distance <= radius
@@ -110,9 +111,9 @@ class LoopCloser:
             return None
         return int(nodes[inside][np.argmin(distance[inside])])
 
-    def _verify(self, node: int, place: int, points: np.ndarray) -> tuple[LoopCheck, np.ndarray]:
+    def _verify(self, node: int, place: int, points: np.ndarray, poses: np.ndarray) -> tuple[LoopCheck, np.ndarray]:
         """Register the scan to the keyframes around `place` (within `local_map_distance` along the route,
-        and old enough themselves), from the corrected poses' relative guess."""
+        and old enough themselves), from the corrected poses' (`poses`) relative guess."""
         o = self.options
         nodes = self.keyframes.node_array()
         travelled = np.asarray(self.travelled)
@@ -120,7 +121,6 @@ class LoopCloser:
         near &= travelled[node] - travelled[nodes] >= o.min_travel / 2
         odometry = np.stack(self.odometry)
         local_map = self.keyframes.local_map(np.flatnonzero(near), odometry, place)
-        poses = self.poses()
         guess = np.linalg.inv(poses[place]) @ poses[node]
         result = register(points, local_map, guess, o)
         correction = float(np.linalg.norm(result.transform[:3, 3] - guess[:3, 3]))
@@ -146,4 +146,4 @@ class LoopCloser:
         return np.concatenate([self.corrected, correction @ odometry[done:]])
 
     def memory_bytes(self) -> int:
-        return self.keyframes.memory_bytes() + 2 * 128 * len(self.odometry)
+        return self.keyframes.memory_bytes() + sum(p.nbytes for p in self.odometry) + self.corrected.nbytes

@@ -4,13 +4,15 @@ from __future__ import annotations
 
 import numpy as np
 
+from nfslam.geometry.crop import range_mask
+
 
 def downsampled(points: np.ndarray, voxel_size: float, max_range: float) -> np.ndarray:
     """(M, 3) float32: `points` within `max_range` of the sensor, one per `voxel_size` voxel (Open3D)."""
     import open3d as o3d  # heavy; imported where a run needs it
 
     points = np.asarray(points, dtype=np.float64)[:, :3]
-    near = points[np.linalg.norm(points, axis=1) <= max_range]
+    near = points[range_mask(points, 0.0, max_range)]
     cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(near)).voxel_down_sample(voxel_size)
     return np.asarray(cloud.points, dtype=np.float32)
 

@@ -1,4 +1,5 @@
-"""The pose graph: odometry and loop constraints optimised by gtsam (Levenberg–Marquardt)."""
+"""The pose graph: odometry and loop constraints optimised by gtsam (graduated non-convexity over
+Levenberg–Marquardt)."""
 
 from __future__ import annotations
 
@@ -49,7 +50,7 @@ def optimise(
     decides which loops to keep: it starts from the convex least-squares problem, so a true loop that
     corrects metres of drift is not mistaken for an outlier the way a robust kernel evaluated at the
     drifted initial guess mistakes it, and then down-weights loops that disagree with the rest (beyond
-    `options.outlier_probability`'s chi-square bound, in units of `loop_sigma`). The odometry is a
+    `options.inlier_probability`'s chi-square bound, in units of `loop_sigma`). The odometry is a
     known inlier."""
     import gtsam
 

@@ -38,9 +38,14 @@ def loop_rows(closer: LoopCloser, first: int) -> list[tuple]:
 
 
 def _range(run: Run) -> tuple[float, float]:
-    """The range crop the run's method used (its config's `preprocess`, else nfslam's defaults)."""
+    """The range crop of the scans the loop closer takes: an nfslam run's `preprocess` section, else
+    `PreprocessOptions`' defaults (a baseline's config keeps its own crop under its settings, and the
+    loop closer crops every method's scans alike)."""
+    from nfslam.runconfig import PreprocessOptions
+
+    defaults = PreprocessOptions()
     pre = (run.info.get("config") or {}).get("preprocess") or {}
-    return float(pre.get("min_range", 1.5)), float(pre.get("max_range", 80.0))
+    return float(pre.get("min_range", defaults.min_range)), float(pre.get("max_range", defaults.max_range))
 
 
 def close_run_loops(
