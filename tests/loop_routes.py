@@ -1,5 +1,7 @@
 """Routes for the loop-closure tests, written as TUM files for `nfslam simulate --trajectory`: a lap that
-returns to its start, and a U-turn onto a parallel street (near the way out, but never the same place)."""
+returns to its start, a U-turn onto a parallel street (near the way out, but never the same place), and
+a U-turn around one block of a grid (with `--repeat-period` equal to its side, the way back sees the very
+façades of the way out, one block over)."""
 
 from __future__ import annotations
 
@@ -35,6 +37,15 @@ def u_turn_xy(leg: float = 120.0, gap: float = 32.0) -> np.ndarray:
     a = np.linspace(-np.pi / 2, np.pi / 2, 60)
     turn = np.stack([leg + gap / 2 * np.cos(a), gap / 2 + gap / 2 * np.sin(a)], axis=1)
     return np.concatenate([[[0.0, 0.0]], turn, [[0.0, gap]]])
+
+
+def block_u_turn_xy(leg: float = 120.0, block: float = 40.0, radius: float = 8.0) -> np.ndarray:
+    """Out along +x for `leg` metres, left up a cross street for `block` metres, left again and back along
+    -x: two rounded right-angle corners, the way back `block` metres beside the way out."""
+    a = np.linspace(0.0, np.pi / 2, 20)
+    first = np.stack([leg - radius + radius * np.sin(a), radius - radius * np.cos(a)], axis=1)
+    second = np.stack([leg - radius + radius * np.cos(a), block - radius + radius * np.sin(a)], axis=1)
+    return np.concatenate([[[0.0, 0.0]], first, second, [[0.0, block]]])
 
 
 def write_route(path: Path, xy: np.ndarray, step: float = 1.0, period: float = 0.1) -> Path:

@@ -1,5 +1,7 @@
 """Loop closure: the pose graph on a known answer, and the loop closer on real ray-cast scans of routes
-that return (a lap) and that only come near (a U-turn onto a parallel street), with drifting odometry."""
+that return (a lap), that only come near (a U-turn onto a parallel street), and that only pass places
+looking exactly like earlier ones (a U-turn around one block of a grid of identical blocks), with
+drifting odometry."""
 
 from __future__ import annotations
 
@@ -16,16 +18,20 @@ from nfslam.datasets import open_sequence
 from nfslam.evaluation.ate import TrajectoryPair, evaluate_pair
 from nfslam.geometry.crop import range_mask
 from nfslam.loops import LoopCloser, LoopConstraint, LoopOptions
+from nfslam.loops.keyframes import downsampled
 from nfslam.loops.posegraph import optimise
+from nfslam.loops.registration import register
 from nfslam.results import Run
 from tests.conftest import run_cli
-from tests.loop_routes import drifting, lap_xy, u_turn_xy, write_route
+from tests.loop_routes import block_u_turn_xy, drifting, lap_xy, u_turn_xy, write_route
+
+BLOCK_M = 40.0  # the repeated-blocks scene: its period, the grid's block side and the U-turn's street gap
 
 
-def _simulated(root: Path, xy: np.ndarray) -> Path:
+def _simulated(root: Path, xy: np.ndarray, *extra: str) -> Path:
     route = write_route(root / "route.txt", xy)
     out = root / "sim"
-    result = run_cli("simulate", out, "--trajectory", route, "--seed", "3")
+    result = run_cli("simulate", out, "--trajectory", route, "--seed", "3", *extra)
     assert result.returncode == 0, result.stderr
     return out
 
@@ -38,6 +44,12 @@ def lap(tmp_path_factory: pytest.TempPathFactory) -> Path:
 @pytest.fixture(scope="module")
 def u_turn(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return _simulated(tmp_path_factory.mktemp("uturn"), u_turn_xy())
+
+
+@pytest.fixture(scope="module")
+def blocks(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    root = tmp_path_factory.mktemp("blocks")
+    return _simulated(root, block_u_turn_xy(block=BLOCK_M), "--repeat-period", str(BLOCK_M))
 
 
 def _close(root: Path, odometry: np.ndarray, options: LoopOptions) -> LoopCloser:
@@ -163,3 +175,38 @@ def test_close_loops_on_a_finished_run_replays_what_the_run_did(lap_run: Path, t
     assert result.returncode == 0, result.stderr
     np.testing.assert_allclose(Run.load(copy).poses, online, atol=1e-6)
     assert (copy / "loops.csv").read_text() == (lap_run / "loops.csv").read_text()
+
+
+def _one_block_off(closer: LoopCloser, root: Path, gt: np.ndarray, node: int) -> float:
+    """ICP fitness of `node`'s scan (on the way back) registered to the way out's keyframes from the guess
+    that the node is one block over, where it would be were the odometry wrong by exactly one period."""
+    o = closer.options
+    alias = gt[node].copy()
+    alias[1, 3] -= BLOCK_M
+    nodes, travelled = closer.keyframes.node_array(), np.asarray(closer.travelled)
+    place = int(nodes[np.argmin(np.linalg.norm(gt[nodes, :2, 3] - alias[:2, 3], axis=1))])
+    near = np.flatnonzero(np.abs(travelled[nodes] - travelled[place]) <= o.local_map_distance)
+    local_map = closer.keyframes.local_map(near, gt, place)
+    points = open_sequence("kitti", root, "00")[node].points
+    scan = downsampled(points[range_mask(points, 1.5, 80.0)], o.voxel_size, o.max_range)
+    return register(scan, local_map, np.linalg.inv(gt[place]) @ alias, o).fitness
+
+
+def test_identical_blocks_beside_the_route_give_no_loop(blocks: Path) -> None:
+    """The scene repeats every block (40 m) and the way back runs one block beside the way out, so it sees
+    the very façades of the way out: from a guess exactly one block off, ICP reads a true revisit's
+    fitness. With the U-turn test's drift and search radius, places are proposed at every check of the
+    way back; none is accepted by ICP, and the pose graph keeps no loop."""
+    seq = open_sequence("kitti", blocks, "00")
+    gt = np.asarray(seq.gt_poses)
+    closer = _close(blocks, drifting(gt, 0.1, 1.03), LoopOptions(search_radius=40.0, max_radius=40.0))
+    alias = _one_block_off(closer, blocks, gt, len(gt) - 60)
+    assert alias >= 0.95  # the trap is real: one block over is an exact look-alike
+    fitness = [c.fitness for c in closer.checks]
+    accepted = [c for c in closer.checks if c.accepted]
+    kept = [loop.node for loop, w in zip(closer.loops, closer.weights, strict=True) if w > 0]
+    print(f"blocks: {len(fitness)} registered, {len(accepted)} accepted by ICP, {len(kept)} kept by the graph; "
+          f"fitness {min(fitness):.2f}-{max(fitness):.2f}; one block off {alias:.3f}")  # fmt: skip
+    assert len(closer.checks) >= 20  # places were proposed and registered along the way back ...
+    assert not kept, [vars(c) for c in accepted]  # ... and no loop constraint bends the graph
+    assert not accepted, [vars(c) for c in accepted]

@@ -363,6 +363,15 @@ GradeOpt = Annotated[
     float | None,
     typer.Option("--grade", metavar="FRACTION", help="Road grade along the route's first leg (0.08 = 8 %)."),
 ]
+RepeatPeriodOpt = Annotated[
+    float | None,
+    typer.Option(
+        "--repeat-period",
+        metavar="M",
+        help="With --trajectory: the buildings, gaps, cars, poles and trees repeat identically every M metres "
+        "in world x and y (look-alike places, for loop-closure tests).",
+    ),
+]
 TrajectoryOpt = Annotated[
     Path | None,
     typer.Option(

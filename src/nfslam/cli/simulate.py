@@ -23,6 +23,7 @@ from nfslam.cli.options import (
     MotionDistortionOpt,
     NoiseOpt,
     PoseSweepTimeOpt,
+    RepeatPeriodOpt,
     SimCalibOpt,
     SimFramesOpt,
     SimMaxRangeOpt,
@@ -61,6 +62,7 @@ def simulate_command(
     grade: GradeOpt = None,
     trajectory: TrajectoryOpt = None,
     calib: SimCalibOpt = None,
+    repeat_period: RepeatPeriodOpt = None,
     force: ForceOpt = False,
 ) -> None:
     """Simulate a spinning 64-beam LiDAR driving through a procedural town, with exact ground truth."""
@@ -73,6 +75,7 @@ def simulate_command(
         "speed_mps": speed, "turn_speed_mps": turn_speed, "turn_radius_m": turn_radius,
         "start_speed_mps": start_speed, "vibration_deg": vibration, "grade": grade,
         "trajectory": None if trajectory is None else str(trajectory), "calib": None if calib is None else str(calib),
+        "repeat_period": repeat_period,
     }  # fmt: skip
     config = configure(preset, overrides, frames)
     check_inputs(out, config, force)

@@ -15,7 +15,7 @@ from typing import Any
 from nfslam.errors import InputError
 
 # Fields added after format 1 of simulation.yaml: written only when they differ from their default.
-_LATER_FIELDS = frozenset({"first_frame", "trajectory", "calib", "vibration_deg", "grade"})
+_LATER_FIELDS = frozenset({"first_frame", "trajectory", "calib", "vibration_deg", "grade", "repeat_period"})
 
 
 @dataclass(frozen=True)
@@ -96,6 +96,14 @@ class SimConfig:
     gt_cloud_density: float = 100.0
     gt_cloud_max_points: int = 2_000_000
 
+    # --- repetition (a trajectory file's scene) ----------------------------------------------------------
+    # m; when set, the buildings, gaps, parked cars, poles and trees around a trajectory file's path repeat
+    # identically every this many metres in world x and y (one square tile's layout, copied; the ground's
+    # centimetre bumps do not repeat), so distinct places look alike: the perceptual aliasing a loop closer
+    # is tested against. Clearances hold from every tile's copy of the path, so a route along the grid's
+    # streets (multiples of the period apart) keeps its blocks. None: no repetition.
+    repeat_period: float | None = None
+
     def validate(self) -> SimConfig:
         """Raise `InputError` for values that would make a broken or meaningless sequence."""
         problems: list[str] = []
@@ -109,6 +117,10 @@ class SimConfig:
             problems.append(f"grade must be a fraction in [-0.5, 0.5] (got {self.grade})")
         if self.trajectory is not None and self.grade != 0.0:
             problems.append("grade shapes the street-grid route's terrain; a trajectory file brings its own heights")
+        if self.repeat_period is not None and not (self.repeat_period > 0.0 and math.isfinite(self.repeat_period)):
+            problems.append(f"repeat period must be a positive length in metres (got {self.repeat_period})")
+        if self.repeat_period is not None and self.trajectory is None:
+            problems.append("a repeat period applies to a trajectory file's scene (the street grid has its own)")
         if self.calib is not None and self.trajectory is None:
             problems.append("a calibration file only applies together with a trajectory file")
         if not (self.turn_radius_m > 0.0 and math.isfinite(self.turn_radius_m)):

@@ -15,6 +15,11 @@ higher-priority neighbour (priority also hashed from the cell) are dropped. Each
 come from a generator keyed by its cell. The layout is decided over the whole file, and only what lies
 within sensor range of the written cut is meshed, so a cut of a trajectory sees the same world as the full
 run.
+
+With `SimConfig.repeat_period` the layout is decided once on a torus: the path wrapped into one square tile
+of that side (a periodic KD-tree), cells keyed by their place in the tile, clearances kept from every
+wrapped part of the path, and the tile's objects copied into every tile near the route. Every block then
+looks exactly like its neighbours, the perceptual aliasing a loop closer must not fall for.
 """
 
 from __future__ import annotations
@@ -55,11 +60,13 @@ _S_BUMPS, _S_GROUND, _S_BUILDING, _S_POLE, _S_TREE, _S_CAR = 4, 5, 11, 12, 13, 1
 
 @dataclass(frozen=True)
 class CentreLine:
-    """The path resampled every `_SAMPLE_M` metres of xy travel: positions, unit tangents, a KD-tree."""
+    """The path resampled every `_SAMPLE_M` metres of xy travel: positions, unit tangents, a KD-tree; with
+    a `period`, positions wrapped into the tile [0, period)² and a periodic tree (the layout's torus)."""
 
     xy: np.ndarray
     tangent: np.ndarray
     tree: cKDTree
+    period: float | None = None
 
     @classmethod
     def from_positions(cls, xy: np.ndarray) -> CentreLine:
@@ -73,11 +80,35 @@ class CentreLine:
         tangent /= np.maximum(np.linalg.norm(tangent, axis=1, keepdims=True), 1e-12)
         return cls(line, tangent, cKDTree(line))
 
+    def wrapped(self, period: float) -> CentreLine:
+        """The same samples on the torus of side `period`: distances to them are to every tile's copy."""
+        xy = _wrap(self.xy, period)
+        return CentreLine(xy, self.tangent, cKDTree(xy, boxsize=period), period)
+
+    def wrap(self, xy: np.ndarray) -> np.ndarray:
+        """`xy` in the layout's coordinates: as given, or wrapped into the tile."""
+        return xy if self.period is None else _wrap(xy, self.period)
+
+    def kdtree(self, xy: np.ndarray) -> cKDTree:
+        """A KD-tree of layout points (`wrap`ped), periodic on the torus, for neighbour pairs."""
+        return cKDTree(xy) if self.period is None else cKDTree(xy, boxsize=self.period)
+
+    def offset(self, d: np.ndarray) -> np.ndarray:
+        """Differences of layout points: as given, or the shortest on the torus (minimum image)."""
+        return d if self.period is None else d - self.period * np.round(d / self.period)
+
     def distance(self, points: np.ndarray, upper: float = np.inf) -> np.ndarray:
         """Distance (m) of xy `points` (any leading shape) to the nearest centre-line sample; inf where
         it is beyond `upper` (a bound makes the queries much faster)."""
-        flat = points.reshape(-1, 2)
+        flat = self.wrap(points.reshape(-1, 2))
         return self.tree.query(flat, distance_upper_bound=upper)[0].reshape(points.shape[:-1])
+
+
+def _wrap(xy: np.ndarray, period: float) -> np.ndarray:
+    """`xy` modulo `period`, strictly inside [0, period) (a periodic KD-tree refuses the upper bound)."""
+    out = np.mod(xy, period)
+    out[out >= period] = 0.0
+    return out
 
 
 @dataclass(frozen=True)
@@ -128,11 +159,11 @@ def _candidates(line: CentreLine, offset: float, cell_m: float, seed: int, strea
     """One candidate per cell among the points `offset` left and right of every centre-line sample."""
     normal = np.stack([-line.tangent[:, 1], line.tangent[:, 0]], 1)
     side = np.repeat([1.0, -1.0], len(line.xy))
-    xy = np.concatenate([line.xy + offset * normal, line.xy - offset * normal])
+    xy = line.wrap(np.concatenate([line.xy + offset * normal, line.xy - offset * normal]))
     along = np.concatenate([line.tangent, line.tangent])
     cell = np.floor(xy / cell_m).astype(np.int64)
     target = (cell + np.stack([hash_uniform(seed, stream, cell[:, 0], cell[:, 1], k) for k in (0, 1)], 1)) * cell_m
-    d2 = np.sum((xy - target) ** 2, axis=1)
+    d2 = np.sum(line.offset(xy - target) ** 2, axis=1)
     order = np.lexsort((d2, cell[:, 1], cell[:, 0]))
     _, first = np.unique(cell[order], axis=0, return_index=True)
     pick = order[first]
@@ -164,11 +195,11 @@ def _greedy(priority: np.ndarray, pairs: np.ndarray) -> np.ndarray:
     return keep
 
 
-def _spaced(p: Placement, min_gap: float, seed: int, stream: int) -> Placement:
+def _spaced(line: CentreLine, p: Placement, min_gap: float, seed: int, stream: int) -> Placement:
     """Drop candidates closer than `min_gap` to a higher-priority one (cells next to each other)."""
     if len(p.xy) < 2:
         return p
-    pairs = cKDTree(p.xy).query_pairs(min_gap, output_type="ndarray")
+    pairs = line.kdtree(p.xy).query_pairs(min_gap, output_type="ndarray")
     return _subset(p, _greedy(hash_uniform(seed, stream + 100, p.cell[:, 0], p.cell[:, 1]), pairs))
 
 
@@ -184,7 +215,7 @@ def _point_objects(
     """Poles or trees: candidates at `offset`, kept `offset` clear of the path and `min_gap` apart."""
     p = _candidates(line, offset, 0.5 * spacing, cfg.seed, stream)
     p = _subset(p, _clear(line, p.xy[:, None, :], offset - 2.0 * _CLEAR_TOL_M))
-    return _numbered(_spaced(p, min_gap, cfg.seed, stream))
+    return _numbered(_spaced(line, p, min_gap, cfg.seed, stream))
 
 
 @dataclass(frozen=True)
@@ -216,9 +247,9 @@ def _rect_samples(centre: np.ndarray, along: np.ndarray, half: np.ndarray, step:
     )
 
 
-def _rects_overlap(plan: BuildingPlan, i: np.ndarray, j: np.ndarray) -> np.ndarray:
+def _rects_overlap(line: CentreLine, plan: BuildingPlan, i: np.ndarray, j: np.ndarray) -> np.ndarray:
     """Separating-axis test of footprint pairs (i, j): true where the rectangles intersect."""
-    d = plan.centre[j] - plan.centre[i]
+    d = line.offset(plan.centre[j] - plan.centre[i])
     axes_i = [plan.along[i], np.stack([-plan.along[i][:, 1], plan.along[i][:, 0]], 1)]
     axes_j = [plan.along[j], np.stack([-plan.along[j][:, 1], plan.along[j][:, 0]], 1)]
     overlap = np.ones(len(i), bool)
@@ -236,14 +267,14 @@ def _buildings(line: CentreLine, cfg: SimConfig) -> BuildingPlan:
     sizes = np.array([_building_size(cfg, c) for c in p.cell]).reshape(-1, 3)  # width, depth, setback
     normal = p.side[:, None] * np.stack([-p.along[:, 1], p.along[:, 0]], 1)
     back = _CLEAR_TOL_M + 0.05 + sizes[:, 2] + 0.5 * sizes[:, 1]
-    plan = BuildingPlan(p.xy + back[:, None] * normal, p.along, 0.5 * sizes[:, :2], p.cell)
+    plan = BuildingPlan(line.wrap(p.xy + back[:, None] * normal), p.along, 0.5 * sizes[:, :2], p.cell)
     ok = _clear(line, _rect_samples(plan.centre, plan.along, plan.half, 0.5), kerb)
     plan = BuildingPlan(plan.centre[ok], plan.along[ok], plan.half[ok], plan.cell[ok])
     if len(plan.centre) < 2:
         return plan
     reach = 2.0 * float(np.linalg.norm(plan.half, axis=1).max())
-    pairs = cKDTree(plan.centre).query_pairs(reach, output_type="ndarray").reshape(-1, 2)
-    pairs = pairs[_rects_overlap(plan, pairs[:, 0], pairs[:, 1])]
+    pairs = line.kdtree(plan.centre).query_pairs(reach, output_type="ndarray").reshape(-1, 2)
+    pairs = pairs[_rects_overlap(line, plan, pairs[:, 0], pairs[:, 1])]
     keep = _greedy(hash_uniform(cfg.seed, _S_BUILDING + 100, plan.cell[:, 0], plan.cell[:, 1]), pairs)
     return BuildingPlan(plan.centre[keep], plan.along[keep], plan.half[keep], plan.cell[keep])
 
@@ -262,7 +293,7 @@ def _cars(line: CentreLine, cfg: SimConfig) -> Placement:
     p = _subset(p, parked)
     half = np.tile([2.5, 1.0], (len(p.xy), 1))
     p = _subset(p, _clear(line, _rect_samples(p.xy, p.along, half, 0.5), offset - 1.0 - 2.0 * _CLEAR_TOL_M))
-    return _numbered(_spaced(p, 5.2, cfg.seed, _S_CAR))
+    return _numbered(_spaced(line, p, 5.2, cfg.seed, _S_CAR))
 
 
 # --- meshing --------------------------------------------------------------------------------------------
@@ -413,22 +444,58 @@ def build_path_scene(cfg: SimConfig, sensor_xyz: np.ndarray, road: np.ndarray, c
     cells = _ground_cells(line, near, cfg)
     _add_ground(b, terrain, cfg, cells)
     reach = cfg.max_range_m + _OBJECT_PAD_M
-    plan = _buildings(line, cfg)
+    plan, poles, trees, cars = _layout(line, cfg, near, reach)
     for k in _near(plan.centre, near, reach):
         _add_building(b, terrain, cfg, plan, k)
-    hw, sw = cfg.road_half_width_m, cfg.sidewalk_width_m
-    poles = _point_objects(line, cfg, hw + 0.5, cfg.pole_spacing_m, _S_POLE, 0.4 * cfg.pole_spacing_m)
     for k in _near(poles.xy, near, reach):
         _add_pole(b, terrain, cfg, poles, k)
-    trees = _point_objects(line, cfg, hw + 0.65 * sw, cfg.tree_spacing_m, _S_TREE, 0.4 * cfg.tree_spacing_m)
     for k in _near(trees.xy, near, reach):
         if hash_uniform(cfg.seed, _S_TREE + 200, trees.cell[k, 0], trees.cell[k, 1]) >= 0.25:
             _add_tree(b, terrain, cfg, trees, k)
-    cars = _cars(line, cfg)
     for k in _near(cars.xy, near, reach):
         _add_car(b, terrain, cfg, cars, k)
     lo, hi = cells.min(axis=0) * cfg.ground_cell_m, (cells.max(axis=0) + 1) * cfg.ground_cell_m
     return b.build(terrain, (float(lo[0]), float(hi[0]), float(lo[1]), float(hi[1])))
+
+
+def _layout(
+    line: CentreLine, cfg: SimConfig, near: cKDTree, reach: float
+) -> tuple[BuildingPlan, Placement, Placement, Placement]:
+    """Buildings, poles, trees and cars around the path; with `cfg.repeat_period`, decided once on the
+    torus and copied into every tile within `reach` of a written pose (`near`)."""
+    period = cfg.repeat_period
+    layout = line if period is None else line.wrapped(period)
+    hw, sw = cfg.road_half_width_m, cfg.sidewalk_width_m
+    plan = _buildings(layout, cfg)
+    poles = _point_objects(layout, cfg, hw + 0.5, cfg.pole_spacing_m, _S_POLE, 0.4 * cfg.pole_spacing_m)
+    trees = _point_objects(layout, cfg, hw + 0.65 * sw, cfg.tree_spacing_m, _S_TREE, 0.4 * cfg.tree_spacing_m)
+    cars = _cars(layout, cfg)
+    if period is None:
+        return plan, poles, trees, cars
+    shifts = _tile_shifts(near, reach, period)
+    return _tiled_plan(plan, shifts), _tiled(poles, shifts), _tiled(trees, shifts), _tiled(cars, shifts)
+
+
+def _tile_shifts(near: cKDTree, reach: float, period: float) -> np.ndarray:
+    """(T, 2) world offsets of the tiles that reach within `reach` of a written pose (`near`'s points)."""
+    lo = np.floor((near.mins - reach) / period).astype(np.int64)
+    hi = np.floor((near.maxes + reach) / period).astype(np.int64)
+    i, j = np.meshgrid(np.arange(lo[0], hi[0] + 1), np.arange(lo[1], hi[1] + 1), indexing="ij")
+    return np.stack([i.ravel(), j.ravel()], 1) * period
+
+
+def _tiled(p: Placement, shifts: np.ndarray) -> Placement:
+    """The tile's objects copied to every shift, numbered anew (an instance is one copy, not the cell)."""
+    xy = (p.xy[None, :, :] + shifts[:, None, :]).reshape(-1, 2)
+    n, unnumbered = len(shifts), np.zeros(len(xy), np.uint16)
+    return _numbered(Placement(xy, np.tile(p.along, (n, 1)), np.tile(p.side, n), np.tile(p.cell, (n, 1)), unnumbered))
+
+
+def _tiled_plan(plan: BuildingPlan, shifts: np.ndarray) -> BuildingPlan:
+    """The tile's footprints copied to every shift (the same cell, so the same building)."""
+    centre = (plan.centre[None, :, :] + shifts[:, None, :]).reshape(-1, 2)
+    n = len(shifts)
+    return BuildingPlan(centre, np.tile(plan.along, (n, 1)), np.tile(plan.half, (n, 1)), np.tile(plan.cell, (n, 1)))
 
 
 def _densified(points: np.ndarray, step: float = 1.0) -> np.ndarray:
