@@ -156,6 +156,9 @@ def test_slam_on_the_lap_writes_both_trajectories_and_its_loops(lap_run: Path) -
     assert rows and any(r["accepted"] == "1" for r in rows), rows
     assert all(int(r["node"]) - int(r["place"]) > 30 for r in rows)  # places travelled 40 m ago, 1 m per frame
     assert "loop_ms" in run.timings and run.timings["loop_ms"].sum() > 0
+    graph = run.timings["loop_graph_ms"]  # the pose graph's share: solved on the frames that accept a loop
+    assert 0 < graph.sum() < run.timings["loop_ms"].sum()
+    assert (graph > 0).sum() <= sum(r["accepted"] == "1" for r in rows)
     result = run_cli("eval-ate", lap_run, "--csv")
     assert result.returncode == 0, result.stderr
     table = {r["method"]: float(r["ate_m"]) for r in csv.DictReader(io.StringIO(result.stdout))}

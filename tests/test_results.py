@@ -31,7 +31,7 @@ def _write_gt_run(run_dir: Path, seq, frames=None, **kwargs) -> Path:
         for i in range(start, stop):
             w.add_frame(
                 i, seq.gt_poses[i], track_ms=10.0, map_ms=25.0, points=1000 + i, flags="ok", map_mib=0.5 * i,
-                loop_ms=5.0,
+                loop_ms=5.0, loop_graph_ms=2.0 * (i % 2),
             )  # fmt: skip
     return run_dir
 
@@ -53,7 +53,8 @@ def test_frame_contract_and_files(tmp_path: Path, seq, kitti_tiny: Path) -> None
     np.testing.assert_allclose(tum, official, atol=1e-6)
 
     header = (run_dir / "timings.csv").read_text().splitlines()[0]
-    assert header == "frame,track_ms,map_ms,points,flags,map_mib,loop_ms"
+    assert header == "frame,track_ms,map_ms,points,flags,map_mib,loop_ms,loop_graph_ms"
+    assert Run.load(run_dir).timings["loop_graph_ms"].tolist()[:3] == [0.0, 2.0, 0.0]
 
     info = yaml.safe_load((run_dir / "run.yaml").read_text())
     assert info["status"] == "complete" and info["frames_done"] == len(seq)
@@ -165,13 +166,14 @@ def test_run_load_errors(tmp_path: Path) -> None:
 
 
 def test_timings_without_map_memory_still_read(tmp_path: Path, seq) -> None:
-    """Run directories written before timings.csv had its map_mib or its loop_ms column read, the missing
-    columns as zeros."""
-    for columns in (5, 6):
+    """Run directories written before timings.csv had its map_mib, loop_ms or loop_graph_ms column read,
+    the missing columns as zeros."""
+    for columns in (5, 6, 7):
         run_dir = _write_gt_run(tmp_path / f"old{columns}", seq)
         path = run_dir / "timings.csv"
         rows = [",".join(line.split(",")[:columns]) for line in path.read_text().splitlines()]
         path.write_text("\n".join(rows) + "\n")
         run = Run.load(run_dir)
-        assert run.timings["points"][3] == 1003 and not run.timings["loop_ms"].any()
-        assert run.timings["map_mib"].any() == (columns == 6)
+        assert run.timings["points"][3] == 1003 and not run.timings["loop_graph_ms"].any()
+        assert run.timings["map_mib"].any() == (columns >= 6)
+        assert run.timings["loop_ms"].any() == (columns == 7)

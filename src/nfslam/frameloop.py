@@ -33,6 +33,7 @@ class FrameRecord:
     flags: str = ""  # e.g. "given_pose", or why a tracked pose cannot be trusted
     map_mib: float = 0.0  # the map's memory after this frame (0 for methods without a map)
     loop_ms: float = 0.0  # loop search, verification and pose-graph optimisation
+    loop_graph_ms: float = 0.0  # of which the pose-graph optimisation
 
 
 Record = TypeVar("Record", bound=FrameRecord)
@@ -57,7 +58,7 @@ def run_frames(
             record = step(index)
             writer.add_frame(
                 record.index, record.pose, record.track_ms, record.map_ms, record.points, record.flags, record.map_mib,
-                record.loop_ms,
+                record.loop_ms, record.loop_graph_ms,
             )  # fmt: skip
             done += 1
             if on_frame is not None:

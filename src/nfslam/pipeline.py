@@ -230,6 +230,7 @@ class Pipeline:
             stats=stats,
             map_mib=self.map_memory_mib(),
             loop_ms=sum(loop_ms.values()),
+            loop_graph_ms=loop_ms.get("loop_optimise", 0.0),
             stage_ms=stages,
         )
 

@@ -5,9 +5,10 @@ A run lives in `results/<dataset>-<seq>-<method>[-tag]/`:
 - `poses_kitti.txt`: one 3×4 row per frame, in the frame of the dataset's own ground-truth file
   (`Sequence.to_gt_file_frame`), so `evo_ape kitti <gt file> poses_kitti.txt` works without conversion;
 - `poses_tum.txt`: the same poses with the sequence's timestamps (`t x y z qx qy qz qw`);
-- `timings.csv`: `frame,track_ms,map_ms,points,flags,map_mib,loop_ms`, one row per frame (`map_mib`: the
-  map's memory after the frame, 0 for methods without a map; `loop_ms`: loop search, verification and
-  pose-graph optimisation; files without the last columns still read);
+- `timings.csv`: `frame,track_ms,map_ms,points,flags,map_mib,loop_ms,loop_graph_ms`, one row per frame
+  (`map_mib`: the map's memory after the frame, 0 for methods without a map; `loop_ms`: loop search,
+  verification and pose-graph optimisation, of which `loop_graph_ms` the pose graph; files without the
+  last columns still read);
 - with loop closure: `poses_kitti.txt`/`poses_tum.txt` hold the corrected poses once the run ends (the
   odometry's while it runs), `poses_odometry_kitti.txt`/`poses_odometry_tum.txt` the odometry's, and
   `loops.csv` every loop candidate registered (`node,place,distance,fitness,rmse,correction,accepted,
@@ -60,7 +61,7 @@ POSES_ODOMETRY_KITTI = "poses_odometry_kitti.txt"
 POSES_ODOMETRY_TUM = "poses_odometry_tum.txt"
 LOOPS = "loops.csv"
 LOOP_COLUMNS = ("node", "place", "distance", "fitness", "rmse", "correction", "accepted", "weight")
-TIMING_COLUMNS = ("frame", "track_ms", "map_ms", "points", "flags", "map_mib", "loop_ms")
+TIMING_COLUMNS = ("frame", "track_ms", "map_ms", "points", "flags", "map_mib", "loop_ms", "loop_graph_ms")
 STATUSES = ("running", "complete", "interrupted", "failed")
 CHECKPOINT_FILE = "checkpoint.pt"  # nfslam.checkpoint.CHECKPOINT, named here without importing torch
 RUN_FILES = (
@@ -294,6 +295,7 @@ class RunWriter:
         flags: str = "",
         map_mib: float = 0.0,
         loop_ms: float = 0.0,
+        loop_graph_ms: float = 0.0,
     ) -> None:
         """Record frame `index`'s pose (4×4 `T_world_lidar`, nfslam's LiDAR world) and its timings.
 
@@ -319,7 +321,7 @@ class RunWriter:
         row = io.StringIO()
         csv.writer(row, lineterminator="\n").writerow(
             [index, f"{float(track_ms):.3f}", f"{float(map_ms):.3f}", int(points), flags, f"{float(map_mib):.3f}",
-             f"{float(loop_ms):.3f}"]
+             f"{float(loop_ms):.3f}", f"{float(loop_graph_ms):.3f}"]
         )  # fmt: skip
         with interrupts_deferred():
             self._kitti.write(kitti)
@@ -551,7 +553,7 @@ def _read_timings(run_dir: Path) -> dict[str, np.ndarray]:
     if not rows:
         return {}
     header = rows[0]
-    if tuple(header) not in (TIMING_COLUMNS, TIMING_COLUMNS[:-1], TIMING_COLUMNS[:-2]):  # older runs
+    if tuple(header) not in (TIMING_COLUMNS[:n] for n in range(5, len(TIMING_COLUMNS) + 1)):  # older runs
         raise InputError(path, f"header is {','.join(header)}, expected {','.join(TIMING_COLUMNS)}")
     # a killed run may leave a partial last line; an old run resumed since has rows one column longer
     body = [r[: len(header)] for r in rows[1:] if len(r) >= len(header)]
@@ -565,6 +567,7 @@ def _read_timings(run_dir: Path) -> dict[str, np.ndarray]:
             "flags": np.array(cols[4], dtype=str),
             "map_mib": np.array(cols[5] if len(cols) > 5 else [0.0] * len(cols[0]), dtype=np.float64),
             "loop_ms": np.array(cols[6] if len(cols) > 6 else [0.0] * len(cols[0]), dtype=np.float64),
+            "loop_graph_ms": np.array(cols[7] if len(cols) > 7 else [0.0] * len(cols[0]), dtype=np.float64),
         }
     except ValueError as exc:
         raise InputError(path, f"unreadable row: {exc}") from None
