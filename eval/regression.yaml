@@ -42,3 +42,10 @@ fast_motion:
   kitti_every_third:
     frames: "0:25:3"  # 2.5 m per frame
     ate_m: 0.05
+  curve_at_speed:
+    # the motion benchmark's curve2 drive: a 90° curve taken at 2 m per frame (4° per frame at its apex),
+    # 93 frames through the street built around the path (simulate --trajectory). Measured: ATE 0.014 m,
+    # path 0.029 % short (tracking.voxel_point: mean, 0.031 m and 0.078 %: a bias in every step)
+    drive: curve2
+    ate_m: 0.025
+    length_error: 0.0005  # |estimated path length / true - 1|

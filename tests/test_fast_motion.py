@@ -1,9 +1,12 @@
 """CI regression for motion outside the constant-velocity guess: a sharp turn (6° per frame, with roll/pitch
-vibration) on the simulator, and real KITTI scans taken every third (2.5 m per frame). `nfslam run` must
-stay under the ATE bounds of eval/regression.yaml, and no frame may be lost without a flag."""
+vibration) on the simulator, real KITTI scans taken every third (2.5 m per frame), and a curve taken at
+2 m per frame through the street built around its path. `nfslam run` must stay under the ATE bounds of
+eval/regression.yaml, no frame may be lost without a flag, and on the curve the trajectory must keep its
+length: a bias in every step (a residual on points the map fits) shortens a path without any bad frame."""
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -12,9 +15,13 @@ import yaml
 
 from nfslam.evaluation.ate import evaluate_pair, pair_from_run
 from nfslam.results import Run
+from nfslam.simulate import simulate
 from tests.conftest import run_cli
 
-BOUNDS = yaml.safe_load((Path(__file__).resolve().parents[1] / "eval" / "regression.yaml").read_text())["fast_motion"]
+EVAL = Path(__file__).resolve().parents[1] / "eval"
+BOUNDS = yaml.safe_load((EVAL / "regression.yaml").read_text())["fast_motion"]
+sys.path.insert(0, str(EVAL))
+import bench_motion  # noqa: E402  (its curve cells' drives, rebuilt exactly)
 
 
 @pytest.fixture(scope="module")
@@ -24,6 +31,14 @@ def sim_sharp_turn(tmp_path_factory: pytest.TempPathFactory) -> Path:
     result = run_cli("simulate", out, *spec["simulate"].split())
     assert result.returncode == 0, result.stderr
     return out
+
+
+@pytest.fixture(scope="module")
+def sim_curve(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    work = tmp_path_factory.mktemp("curve")
+    drive = bench_motion.DRIVES[BOUNDS["curve_at_speed"]["drive"]]
+    simulate(work / "sim", bench_motion.drive_config(drive, None, work))
+    return work / "sim"
 
 
 def _run(root: Path, out: Path, frames: str, *extra: str) -> Run:
@@ -67,4 +82,27 @@ def test_kitti_every_third_scan(kitti_tiny: Path, tmp_path: Path) -> None:
     ate = evaluate_pair(pair_from_run(run)).ate["rmse"]
     print(f"kitti every 3rd: ATE {ate:.4f} m, fps {run.fps():.2f}")
     assert not silently_lost(run)
+    assert ate < spec["ate_m"], f"ATE {ate:.3f} m over the bound {spec['ate_m']} m"
+
+
+def _length(positions: np.ndarray) -> float:
+    return float(np.linalg.norm(np.diff(positions, axis=0), axis=1).sum())
+
+
+def path_length_error(run: Run) -> float:
+    """The estimated path's length over the ground truth's, minus 1."""
+    sequence = run.sequence()
+    start, stop = run.frames
+    gt = sequence.gt_poses[start:stop][:, :3, 3]
+    return _length(sequence.from_gt_file_frame(run.poses)[:, :3, 3]) / _length(gt) - 1.0
+
+
+def test_a_curve_at_speed_keeps_its_length(sim_curve: Path, tmp_path: Path) -> None:
+    spec = BOUNDS["curve_at_speed"]
+    run = _run(sim_curve, tmp_path, "0:", "--no-loop-closure")
+    ate = evaluate_pair(pair_from_run(run)).ate["rmse"]
+    scale = path_length_error(run)
+    print(f"curve at speed: ATE {ate:.4f} m, path length {100 * scale:+.3f} %, fps {run.fps():.2f}")
+    assert not silently_lost(run)
+    assert abs(scale) < spec["length_error"], f"path length {100 * scale:+.3f} % off"
     assert ate < spec["ate_m"], f"ATE {ate:.3f} m over the bound {spec['ate_m']} m"

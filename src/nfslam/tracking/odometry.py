@@ -88,7 +88,7 @@ class FieldOdometry:
         """The scan down-sampled for tracking, at most `max_points` of it (a subset fixed by the frame index,
         so a resumed run picks the same points)."""
         pts = torch.as_tensor(points, dtype=torch.float32, device=self.device)
-        pts = voxel_downsample(pts, self.options.voxel_size)
+        pts = voxel_downsample(pts, self.options.voxel_size, self.options.voxel_point)
         if pts.shape[0] > self.options.max_points:
             g = torch.Generator().manual_seed(self.options.seed * 1_000_003 + index)
             keep = torch.randperm(pts.shape[0], generator=g)[: self.options.max_points].to(pts.device)

@@ -14,6 +14,12 @@ class TrackingOptions:
     # Coarse-to-fine schedule: iterations with the 1, 2, ..., K coarsest levels active (paper: 20, 20, 40).
     schedule: list[int] = field(default_factory=lambda: [2, 2, 12])
     voxel_size: float = 0.6  # m; the scan is down-sampled to this before tracking
+    # The point that stands for a voxel: "first", a measured point (on its surface up to the noise, as
+    # KISS-ICP keeps one), or the "mean" of the voxel's points, which lies off any surface that curves or
+    # meets another inside the voxel (within a pole, a trunk or a car, in front of a wall's foot) and puts
+    # a residual on points the map fits; on a simulated 2 m/frame curve "mean" made every step 0.08 % short
+    # and 1 mm low (ATE 0.031 m, "first" 0.014 m)
+    voxel_point: Literal["first", "mean"] = "first"
     max_points: int = 8000  # at most this many points per scan (random subset after down-sampling)
     # ∇sdf for the Gauss–Newton Jacobian: "central" differences over gradient_step (sees the slope of a
     # field that varies mostly between voxels) or "autograd" (exact within a voxel)
