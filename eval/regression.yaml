@@ -39,6 +39,14 @@ fast_motion:
     simulate: "--preset tiny --speed 8 --turn-speed 7.3 --turn-radius 7 --vibration 0.3 --frames 36"
     frames: "0:36"
     ate_m: 0.05
+  sharp_turn_distorted:
+    # the same drive with motion distortion (per-point sweep times): every scan smeared by its motion, up
+    # to 6.2° at the apex, and the vibration's 0.3° unpredictable from the scan before. Measured: ATE
+    # 0.023 m with the deskew retracks (preprocess.deskew_retracks: 2), 0.049 m deskewing only with the
+    # predicted motion (deskew_retracks: 0)
+    simulate: "--preset tiny --speed 8 --turn-speed 7.3 --turn-radius 7 --vibration 0.3 --frames 36 --motion-distortion"
+    frames: "0:36"
+    ate_m: 0.035
   kitti_every_third:
     frames: "0:25:3"  # 2.5 m per frame
     ate_m: 0.05

@@ -1,8 +1,9 @@
 """CI regression for motion outside the constant-velocity guess: a sharp turn (6° per frame, with roll/pitch
-vibration) on the simulator, real KITTI scans taken every third (2.5 m per frame), and a curve taken at
-2 m per frame through the street built around its path. `nfslam run` must stay under the ATE bounds of
-eval/regression.yaml, no frame may be lost without a flag, and on the curve the trajectory must keep its
-length: a bias in every step (a residual on points the map fits) shortens a path without any bad frame."""
+vibration) on the simulator, with and without motion distortion, real KITTI scans taken every third (2.5 m
+per frame), and a curve taken at 2 m per frame through the street built around its path. `nfslam run` must
+stay under the ATE bounds of eval/regression.yaml, no frame may be lost without a flag, and on the curve the
+trajectory must keep its length: a bias in every step (a residual on points the map fits) shortens a path
+without any bad frame."""
 
 from __future__ import annotations
 
@@ -29,6 +30,14 @@ def sim_sharp_turn(tmp_path_factory: pytest.TempPathFactory) -> Path:
     spec = BOUNDS["sharp_turn"]
     out = tmp_path_factory.mktemp("sim") / "sharp"
     result = run_cli("simulate", out, *spec["simulate"].split())
+    assert result.returncode == 0, result.stderr
+    return out
+
+
+@pytest.fixture(scope="module")
+def sim_sharp_turn_distorted(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("sim") / "sharp-distorted"
+    result = run_cli("simulate", out, *BOUNDS["sharp_turn_distorted"]["simulate"].split())
     assert result.returncode == 0, result.stderr
     return out
 
@@ -71,6 +80,17 @@ def test_sharp_turn_with_vibration(sim_sharp_turn: Path, tmp_path: Path) -> None
     ate = evaluate_pair(pair_from_run(run)).ate["rmse"]
     flagged = int(np.sum(run.timings["flags"] != ""))
     print(f"sharp turn: ATE {ate:.4f} m, {flagged} flagged, fps {run.fps():.2f}")
+    assert not silently_lost(run)
+    assert ate < spec["ate_m"], f"ATE {ate:.3f} m over the bound {spec['ate_m']} m"
+
+
+def test_a_smeared_sharp_turn_is_deskewed_with_the_motion_found(sim_sharp_turn_distorted: Path, tmp_path: Path) -> None:
+    """Deskewing with the predicted motion bends a scan wherever the motion changes (a turn begins or
+    ends, the ground shakes the car); the retracks deskew it with the motion tracking found."""
+    spec = BOUNDS["sharp_turn_distorted"]
+    run = _run(sim_sharp_turn_distorted, tmp_path, spec["frames"])
+    ate = evaluate_pair(pair_from_run(run)).ate["rmse"]
+    print(f"sharp turn, distorted: ATE {ate:.4f} m, fps {run.fps():.2f}")
     assert not silently_lost(run)
     assert ate < spec["ate_m"], f"ATE {ate:.3f} m over the bound {spec['ate_m']} m"
 

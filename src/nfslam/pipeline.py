@@ -143,18 +143,57 @@ class Pipeline:
             )
         return np.ascontiguousarray(kept, dtype=np.float32)
 
-    def track(self, index: int, points: np.ndarray, time: float | None = None) -> tuple[np.ndarray, str]:
-        """The pose of frame `index` (its timestamp `time`, seconds) and a flag: the given pose
-        ("given_pose"), or the field tracker's estimate ("" when it converged and fits the map, else why it
-        cannot be trusted)."""
+    def track(
+        self,
+        index: int,
+        raw: np.ndarray,
+        sweep: np.ndarray | None,
+        time: float | None = None,
+        clock: StageClock | None = None,
+    ) -> tuple[np.ndarray, str, np.ndarray]:
+        """The pose of frame `index` (its timestamp `time`, seconds), a flag, and the scan `raw` deskewed
+        with the motion that pose implies: the given pose ("given_pose"), or the field tracker's estimate
+        ("" when it converged and fits the map, else why it cannot be trusted).
+
+        A scan is deskewed with the predicted motion before it is tracked; where the motion then found
+        differs from the prediction by more than `preprocess.retrack_tolerance` (a turn begins or ends:
+        a 2° misjudged sweep bends the scan by 1° at its seam, and the tracker fits the bent scan), it is
+        deskewed again with the motion found and tracked again from the pose found, up to
+        `preprocess.deskew_retracks` times. `clock` is charged for the deskewing ("deskew"); the
+        odometry times its own stages."""
+        clock = clock or StageClock()
         if self.odometry is None:
-            return self.poses[index], "given_pose"
+            return self.poses[index], "given_pose", self.deskewed(raw, sweep, index)
         if not self.odometry.poses and self.sequence.gt_poses is not None:
             # A run on a frame range starts where the ground truth says, so it lives in the dataset's world.
             self.odometry.origin = np.asarray(self.sequence.gt_poses[index], dtype=np.float64)
+        motion = None if sweep is None else self.sweep_motion(index)
+        points = self.deskewed(raw, sweep, index)
+        clock.lap("deskew")
         pose, result = self.odometry.estimate(points, index, time)
+        clock.restart()
+        for _ in range(self.config.preprocess.deskew_retracks if motion is not None else 0):
+            found = self.odometry.sweep_motion_to(pose, time, self.config.preprocess.sweep_period)
+            if result is None or found is None or not self.motion_differs(motion, found):
+                break
+            motion = found
+            points = deskew(raw, sweep, motion, self.config.preprocess.deskew_reference)
+            clock.lap("deskew")
+            pose, result = self.odometry.refine(points, index, pose, result)
+            clock.restart()
         self.odometry.accept(pose, time, result)
-        return pose, "" if result is None else result.flags
+        if motion is not None:
+            found = self.odometry.sweep_motion(self.config.preprocess.sweep_period)
+            points = deskew(raw, sweep, found, self.config.preprocess.deskew_reference)
+        clock.lap("deskew")
+        return pose, "" if result is None else result.flags, points
+
+    def motion_differs(self, used: np.ndarray, found: np.ndarray) -> bool:
+        """Whether two sweep motions differ by more than `preprocess.retrack_tolerance` (m, degrees)."""
+        metres, degrees = self.config.preprocess.retrack_tolerance
+        delta = np.linalg.inv(used) @ found
+        angle = np.degrees(np.arccos(np.clip((np.trace(delta[:3, :3]) - 1.0) / 2.0, -1.0, 1.0)))
+        return bool(np.linalg.norm(delta[:3, 3]) > metres or angle > degrees)
 
     def map(self, points: np.ndarray, pose: np.ndarray, labels: np.ndarray | None = None) -> MapStats:
         """Train the field on the scan at its pose (and, with semantics on, on its training classes)."""
@@ -205,14 +244,8 @@ class Pipeline:
         labels = self.labels_of(frame)
         clock.lap("preprocess")
         t0 = time.perf_counter()
-        tracked = self.deskewed(raw, sweep, index)
-        clock.lap("deskew")
-        pose, flags = self.track(index, tracked, frame.time)
+        pose, flags, points = self.track(index, raw, sweep, frame.time, clock)
         track_ms = self.odometry.stage_ms if self.odometry is not None else {}
-        clock.restart()
-        # SLAM deskews again with the motion just estimated; given poses already gave the final motion
-        points = tracked if self.odometry is None else self.deskewed(raw, sweep, index)
-        clock.lap("deskew")
         t1 = time.perf_counter()
         stats = self.map(points, pose, labels)
         if self.device.type == "cuda":

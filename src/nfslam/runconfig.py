@@ -54,6 +54,12 @@ class PreprocessOptions:
     # sweep time (0: first column, 1: last) that a scan's pose refers to; 0.5, the simulator's default
     deskew_reference: float = 0.5
     sweep_period: float = 0.1  # s; one revolution of the sensor (10 Hz, as KITTI's HDL-64E)
+    # A scan is deskewed with the predicted motion, tracked, and where the motion found differs from the
+    # prediction by more than (m, degrees) over a sweep — a turn begins or ends, a frame was dropped — it
+    # is deskewed with the motion found and tracked again, at most `deskew_retracks` times. 0.2°: the
+    # seam of a scan deskewed 0.2° wrong is 0.1° off, 5 cm at 30 m, the tracker's own noise.
+    retrack_tolerance: tuple[float, float] = (0.02, 0.2)
+    deskew_retracks: int = 2
 
 
 @dataclass

@@ -129,7 +129,25 @@ class FieldOdometry:
             alternative = self._searched(pts, velocity, index, result.pose)
             if not alternative.flags and (result.flags or alternative.fit < result.fit):
                 result = alternative
-        if not result.flags and self._worse(result.fit, reference, o.lost_ratio):
+        return self._checked(result)
+
+    def refine(
+        self, points: np.ndarray, index: int, start: np.ndarray, previous: TrackResult
+    ) -> tuple[np.ndarray, TrackResult]:
+        """Track the scan again from `start` (the pose `previous` reached): after the scan was deskewed
+        anew with the motion that pose implies. The new result stands unless the tracker failed on it."""
+        self.tracker.clock = StageClock(self.device)
+        result = self._tracked(self.tracking_points(points, index), torch.as_tensor(start))
+        for stage, ms in self.tracker.clock.ms.items():
+            self.stage_ms[f"refine_{stage}"] = self.stage_ms.get(f"refine_{stage}", 0.0) + ms
+        if result.flags:
+            return previous.pose.cpu().numpy().astype(np.float64), previous
+        return self._checked(dataclasses.replace(result, searched=previous.searched))
+
+    def _checked(self, result: TrackResult) -> tuple[np.ndarray, TrackResult]:
+        """The pose of `result`, flagged "poor-fit" when it converged but fits the map worse than the
+        recent frames by the factor `lost_ratio`."""
+        if not result.flags and self._worse(result.fit, self.reference_fit(), self.options.lost_ratio):
             result = dataclasses.replace(result, flags="poor-fit")
         return result.pose.cpu().numpy().astype(np.float64), result
 
@@ -177,6 +195,14 @@ class FieldOdometry:
         if len(self.poses) < 2:
             return None
         return sweep_motion(self.poses[-2], self.poses[-1], self.times[-1] - self.times[-2], period)
+
+    def sweep_motion_to(self, pose: np.ndarray, time: float | None, period: float) -> np.ndarray | None:
+        """The motion over one sweep from the last accepted pose to `pose` (a scan tracked at `time`, not
+        yet accepted); None before any pose."""
+        if not self.poses:
+            return None
+        interval = float("nan") if time is None else float(time) - self.times[-1]
+        return sweep_motion(self.poses[-1], pose, interval, period)
 
     def accept(self, pose: np.ndarray, time: float | None = None, result: TrackResult | None = None) -> None:
         """Append the frame's pose (and its time); its fit joins the reference unless tracking failed
