@@ -4,7 +4,11 @@ base: fast
 field:
   resolution: 0.25          # m; the paper's finest level for street scenes
 mapping:
-  iters: 30                 # fewer (the fast preset's 15) leave the young map too rough to track
+  # Adam iterations per frame, coarse to fine. Fewer leave the newest parts of the map under-fitted (the
+  # fast preset's 15: too rough to track), and under-fitted surfaces bias every step the same way: on a
+  # simulated 10 % climb (KITTI 03's path) 30 iterations pitched the trajectory 0.34° nose-down over 250
+  # frames, 45 0.05° (full 03: ATE 0.172 -> 0.074 m); a higher learning rate instead made it worse.
+  iters: 45
   # The first scan alone is the map the next ones are tracked against: fitted with 30 iterations it
   # tilts the first steps by 0.1 deg in pitch, which stays in the whole trajectory (5x costs ~1 s once).
   first_frame_iters: 150

@@ -58,9 +58,9 @@ def test_compare_reruns_nfslam_made_with_another_preset(kitti_tiny: Path, tmp_pa
     assert "ran: nfslam on kitti-00" in first.stderr and iters() == 15  # configs/fast.yaml
     same = run_cli(*args, "-c", "fast")
     assert same.returncode == 0 and "reused existing runs" in same.stderr, same.stderr
-    default = run_cli(*args)  # KITTI's default preset, kitti: 30 iterations
+    default = run_cli(*args)  # KITTI's default preset, kitti: 45 iterations
     assert default.returncode == 0 and "ran: nfslam on kitti-00" in default.stderr, default.stderr
-    assert iters() == 30
+    assert iters() == 45
 
 
 def _scan_folder(kitti_tiny: Path, folder: Path, n: int = 5) -> Path:
