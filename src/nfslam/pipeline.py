@@ -26,6 +26,7 @@ from nfslam.field import NeuralField
 from nfslam.frameloop import FrameRecord
 from nfslam.geometry.crop import range_mask
 from nfslam.geometry.deskew import deskew, sweep_motion
+from nfslam.geometry.transforms import so3_log
 from nfslam.loops import LoopCloser
 from nfslam.mapping import Mapper, MapStats
 from nfslam.runconfig import RunConfig
@@ -167,24 +168,26 @@ class Pipeline:
         if not self.odometry.poses and self.sequence.gt_poses is not None:
             # A run on a frame range starts where the ground truth says, so it lives in the dataset's world.
             self.odometry.origin = np.asarray(self.sequence.gt_poses[index], dtype=np.float64)
+        pre = self.config.preprocess
         motion = None if sweep is None else self.sweep_motion(index)
-        points = self.deskewed(raw, sweep, index)
+        points = raw if motion is None else deskew(raw, sweep, motion, pre.deskew_reference)
         clock.lap("deskew")
         pose, result = self.odometry.estimate(points, index, time)
         clock.restart()
-        for _ in range(self.config.preprocess.deskew_retracks if motion is not None else 0):
-            found = self.odometry.sweep_motion_to(pose, time, self.config.preprocess.sweep_period)
-            if result is None or found is None or not self.motion_differs(motion, found):
-                break
-            motion = found
-            points = deskew(raw, sweep, motion, self.config.preprocess.deskew_reference)
-            clock.lap("deskew")
-            pose, result = self.odometry.refine(points, index, pose, result)
-            clock.restart()
+        if motion is not None and result is not None:
+            # the motion found, before the frame is accepted: what the mapper's deskewing uses below
+            found = self.odometry.sweep_motion_to(pose, time, pre.sweep_period)
+            for _ in range(pre.deskew_retracks):
+                if not self.motion_differs(motion, found):
+                    break
+                motion = found
+                points = deskew(raw, sweep, motion, pre.deskew_reference)
+                clock.lap("deskew")
+                pose, result = self.odometry.refine(points, index, pose, result)
+                clock.restart()
+                found = self.odometry.sweep_motion_to(pose, time, pre.sweep_period)
+            points = deskew(raw, sweep, found, pre.deskew_reference)
         self.odometry.accept(pose, time, result)
-        if motion is not None:
-            found = self.odometry.sweep_motion(self.config.preprocess.sweep_period)
-            points = deskew(raw, sweep, found, self.config.preprocess.deskew_reference)
         clock.lap("deskew")
         return pose, "" if result is None else result.flags, points
 
@@ -192,7 +195,7 @@ class Pipeline:
         """Whether two sweep motions differ by more than `preprocess.retrack_tolerance` (m, degrees)."""
         metres, degrees = self.config.preprocess.retrack_tolerance
         delta = np.linalg.inv(used) @ found
-        angle = np.degrees(np.arccos(np.clip((np.trace(delta[:3, :3]) - 1.0) / 2.0, -1.0, 1.0)))
+        angle = float(np.degrees(so3_log(torch.as_tensor(delta[:3, :3])).norm()))
         return bool(np.linalg.norm(delta[:3, 3]) > metres or angle > degrees)
 
     def map(self, points: np.ndarray, pose: np.ndarray, labels: np.ndarray | None = None) -> MapStats:
