@@ -126,3 +126,29 @@ def test_a_curve_at_speed_keeps_its_length(sim_curve: Path, tmp_path: Path) -> N
     assert not silently_lost(run)
     assert abs(scale) < spec["length_error"], f"path length {100 * scale:+.3f} % off"
     assert ate < spec["ate_m"], f"ATE {ate:.3f} m over the bound {spec['ate_m']} m"
+
+
+def test_the_second_scan_is_mapped_deskewed(sim_sharp_turn_distorted: Path) -> None:
+    """The second scan has no prediction to deskew with (one pose is no motion); it is deskewed with the
+    motion tracking finds, like every later scan, before it is mapped, rather than mapped smeared."""
+    from nfslam.datasets import open_sequence
+    from nfslam.geometry.deskew import deskew, sweep_motion
+    from nfslam.pipeline import Pipeline
+    from nfslam.runconfig import load_run_config
+
+    config = load_run_config("kitti")
+    seq = open_sequence("kitti", sim_sharp_turn_distorted, "00")
+    pipe = Pipeline(config, seq)
+    pipe.step(0)
+    frame = seq[1]
+    raw, sweep = pipe.preprocess(frame.points), pipe.sweep_times(frame)
+    _, flags, mapped = pipe.track(1, raw, sweep, frame.time)
+    pre = config.preprocess
+    true_motion = sweep_motion(seq.gt_poses[0], seq.gt_poses[1], float(seq.times[1] - seq.times[0]), pre.sweep_period)
+    truth = deskew(raw, sweep, true_motion, pre.deskew_reference)
+    off = np.linalg.norm(mapped - truth, axis=1)
+    smeared = np.linalg.norm(raw - truth, axis=1)
+    print(f"second scan: {np.median(off) * 100:.2f} cm from the true deskew (raw {np.median(smeared) * 100:.1f} cm)")
+    assert flags == ""
+    assert np.median(smeared) > 0.1  # the scan is smeared enough for the test to see the deskew
+    assert np.median(off) < 0.02 and np.percentile(off, 99) < 0.05

@@ -174,11 +174,12 @@ class Pipeline:
         clock.lap("deskew")
         pose, result = self.odometry.estimate(points, index, time)
         clock.restart()
-        if motion is not None and result is not None:
-            # the motion found, before the frame is accepted: what the mapper's deskewing uses below
+        if sweep is not None and result is not None:
+            # the motion found, before the frame is accepted: what the mapper's deskewing uses below (on
+            # the second scan there was no prediction to deskew with, so it is always tracked again)
             found = self.odometry.sweep_motion_to(pose, time, pre.sweep_period)
             for _ in range(pre.deskew_retracks):
-                if not self.motion_differs(motion, found):
+                if motion is not None and not self.motion_differs(motion, found):
                     break
                 motion = found
                 points = deskew(raw, sweep, motion, pre.deskew_reference)
@@ -195,7 +196,7 @@ class Pipeline:
         """Whether two sweep motions differ by more than `preprocess.retrack_tolerance` (m, degrees)."""
         metres, degrees = self.config.preprocess.retrack_tolerance
         delta = np.linalg.inv(used) @ found
-        angle = float(np.degrees(so3_log(torch.as_tensor(delta[:3, :3])).norm()))
+        angle = float(np.degrees(so3_log(torch.as_tensor(delta[:3, :3])).norm().item()))
         return bool(np.linalg.norm(delta[:3, 3]) > metres or angle > degrees)
 
     def map(self, points: np.ndarray, pose: np.ndarray, labels: np.ndarray | None = None) -> MapStats:
