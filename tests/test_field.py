@@ -25,12 +25,40 @@ def test_keys_round_trip_and_sorted_merge() -> None:
     assert torch.equal(vals, keys * 2)
 
 
+def test_sorted_keys_answer_alike_however_their_runs_are_split() -> None:
+    """Keys inserted scan by scan land in a small recent run that merges into the base only now and
+    then; look-ups, values and the merged array must be those of one sorted array all along."""
+    from nfslam.geometry.sortedkeys import SortedKeys
+
+    g = torch.Generator().manual_seed(0)
+    store = SortedKeys(torch.device("cpu"), with_values=True)
+    every = torch.zeros(0, dtype=torch.long)
+    merges = 0
+    for _ in range(40):
+        batch = torch.unique(torch.randint(0, 1 << 30, (3000,), generator=g))
+        batch = batch[~torch.isin(batch, every)]
+        base_before = store.runs[0][0].numel()
+        store.insert(batch, (batch % 1000).int())
+        merges += store.runs[0][0].numel() != base_before
+        every = torch.cat((every, batch))
+        queries = torch.cat((every[torch.randint(0, len(every), (500,), generator=g)], batch + 1))
+        values, found = store.lookup(queries)
+        expected = torch.isin(queries, every)
+        assert torch.equal(found, expected)
+        assert torch.equal(values[found], (queries[found] % 1000).int())
+    assert 1 < merges < 40 and store.runs[1][0].numel() > 0  # both runs in use, the base merged a few times
+    assert store.nbytes() == len(every) * (8 + 4)
+    keys, values = store.compact()
+    assert torch.equal(keys, torch.sort(every).values) and torch.equal(values, (keys % 1000).int())
+    assert store.runs[1][0].numel() == 0 and len(store) == len(every)
+
+
 def test_point_at_a_corner_gets_exactly_that_corners_features() -> None:
     field = _field(resolution=0.5, levels=1)
     field.allocate(torch.tensor([[0.2, 0.3, 0.1]]), dilation=1)  # voxel (0,0,0) and its 26 neighbours
     grid = field.grids[0]
-    pos = torch.searchsorted(grid.keys, encode_keys(torch.zeros(1, 3, dtype=torch.long)))
-    rows_of_voxel = grid.corners[grid.slots[pos[0]]].long()  # the 8 corner rows of voxel (0,0,0)
+    slots, _ = grid.voxel_slots.lookup(encode_keys(torch.zeros(1, 3, dtype=torch.long)))
+    rows_of_voxel = grid.corners[slots[0]].long()  # the 8 corner rows of voxel (0,0,0)
     features = field.features[0].detach()
     corners = CORNER_OFFSETS.float() * 0.5  # the voxel's corner positions (exact in binary)
     rows, weights, found = field.lookup(corners, 0)

@@ -17,7 +17,7 @@ from nfslam.errors import InputError
 from nfslam.results import atomic_path
 
 CHECKPOINT = "checkpoint.pt"
-FORMAT = 2  # 2: tables saved without their unused capacity
+FORMAT = 3  # 2: tables saved without their unused capacity; 3: voxel keys in two sorted runs
 
 
 def save_checkpoint(path: Path, state: dict[str, Any]) -> None:

@@ -2,8 +2,9 @@
 
 Voxels are allocated only where measurements (and the samples around them) fall, and the map grows with
 every scan: no dense grid, no bounding box. Voxel keys are kept sorted (`torch.searchsorted` is the hash
-look-up) and each voxel stores the feature-table rows of its 8 corners, so answering a query is one
-voxel look-up, not eight corner look-ups. Corners are shared between neighbouring voxels; their rows never
+look-up, in `SortedKeys`' two runs so that a scan's inserts do not move the whole map) and each voxel
+stores the feature-table rows of its 8 corners, so answering a query is one voxel look-up, not eight
+corner look-ups. Corners are shared between neighbouring voxels; their rows never
 move once allocated (the table only grows, by doubling), so optimiser state and forgetting weights can be
 kept per row.
 """
@@ -12,7 +13,8 @@ from __future__ import annotations
 
 import torch
 
-from nfslam.geometry.voxel import cube_offsets, decode_keys, encode_keys, in_key_range, merge_sorted, sorted_lookup
+from nfslam.geometry.sortedkeys import SortedKeys
+from nfslam.geometry.voxel import cube_offsets, decode_keys, encode_keys, in_key_range, sorted_lookup
 
 # Corner j of a voxel sits at offset ((j >> 2) & 1, (j >> 1) & 1, j & 1): slot order of the MLP input.
 CORNER_OFFSETS = torch.tensor([[(j >> 2) & 1, (j >> 1) & 1, j & 1] for j in range(8)], dtype=torch.long)
@@ -21,7 +23,7 @@ CORNER_OFFSETS = torch.tensor([[(j >> 2) & 1, (j >> 1) & 1, j & 1] for j in rang
 class SparseGrid:
     """Voxel and corner bookkeeping of one level (the features themselves live in `NeuralField`).
 
-    Sorted key arrays carry only small per-entry payloads (a voxel's slot, a corner's row), so merging a
+    Sorted key sets carry only small per-entry payloads (a voxel's slot, a corner's row), so merging a
     scan's new voxels in moves 12 bytes per entry; the (V, 8) corner table itself stays in insertion order
     and only grows, by doubling.
     """
@@ -29,22 +31,29 @@ class SparseGrid:
     def __init__(self, voxel_size: float, device: torch.device) -> None:
         self.voxel_size = float(voxel_size)
         self.device = device
-        empty = torch.zeros(0, dtype=torch.long, device=device)
-        self.keys = empty.clone()  # (V,) sorted voxel keys
-        self.slots = torch.zeros(0, dtype=torch.int32, device=device)  # (V,) slot of each sorted key
+        self.voxel_slots = SortedKeys(device, with_values=True)  # voxel key -> slot in the corner table
         self._corners = torch.zeros((0, 8), dtype=torch.int32, device=device)  # (capacity, 8) rows, by slot
-        self.corner_keys = empty.clone()  # (C,) sorted corner keys
-        self.corner_rows = torch.zeros(0, dtype=torch.int32, device=device)  # (C,) row of each sorted key
-        self.observed = empty.clone()  # (O,) sorted keys of voxels that held a measured point (dilation)
+        self.corner_index = SortedKeys(device, with_values=True)  # corner key -> feature row
+        self.observed_keys = SortedKeys(device, with_values=False)  # voxels that held a measured point
         self.offsets = CORNER_OFFSETS.to(device)
 
     @property
     def num_voxels(self) -> int:
-        return int(self.keys.numel())
+        return len(self.voxel_slots)
 
     @property
     def num_corners(self) -> int:
-        return int(self.corner_keys.numel())
+        return len(self.corner_index)
+
+    @property
+    def keys(self) -> torch.Tensor:
+        """(V,) sorted keys of the allocated voxels (merged on demand: whole-map uses only)."""
+        return self.voxel_slots.compact()[0]
+
+    @property
+    def observed(self) -> torch.Tensor:
+        """(O,) sorted keys of the voxels that held a measured point (without the dilation band)."""
+        return self.observed_keys.compact()[0]
 
     @property
     def corners(self) -> torch.Tensor:
@@ -68,30 +77,28 @@ class SparseGrid:
         # Look the points' voxels up first and sort only the unknown ones: after the first scans of a
         # street most points fall in voxels the map already has.
         if dilation > 0:
-            _, seen = sorted_lookup(self.observed, keys)
+            seen = self.observed_keys.contains(keys)
             fresh_obs = torch.unique(keys[~seen])
             if fresh_obs.numel() == 0:
                 return 0
-            self.observed = merge_sorted(self.observed, None, fresh_obs, None)[0]
+            self.observed_keys.insert(fresh_obs)
             nbr = cube_offsets(dilation, self.device)
             if shape == "cross":
                 nbr = nbr[nbr.abs().sum(dim=1) <= dilation]
             around = (decode_keys(fresh_obs)[:, None, :] + nbr[None]).reshape(-1, 3)
             keys = encode_keys(around[in_key_range(around)])
-        _, found = sorted_lookup(self.keys, keys)
+        found = self.voxel_slots.contains(keys)
         new = torch.unique(keys[~found])
         if new.numel() == 0:
             return 0
         corner_keys = encode_keys(decode_keys(new)[:, None, :] + self.offsets[None])  # (Vn, 8)
         unique_corners, inverse = torch.unique(corner_keys.reshape(-1), return_inverse=True)
-        pos, known = sorted_lookup(self.corner_keys, unique_corners)
-        rows = torch.empty(unique_corners.shape, dtype=torch.int32, device=self.device)
-        rows[known] = self.corner_rows[pos[known]]
+        rows, known = self.corner_index.lookup(unique_corners)
         fresh = unique_corners[~known]
         first_row = self.num_corners
         fresh_rows = torch.arange(first_row, first_row + fresh.numel(), dtype=torch.int32, device=self.device)
         rows[~known] = fresh_rows
-        self.corner_keys, self.corner_rows = merge_sorted(self.corner_keys, self.corner_rows, fresh, fresh_rows)
+        self.corner_index.insert(fresh, fresh_rows)
         # New voxels take the next slots of the (insertion-ordered) corner table.
         v = self.num_voxels
         if v + new.numel() > self._corners.shape[0]:
@@ -100,8 +107,7 @@ class SparseGrid:
             grown[:v] = self._corners[:v]
             self._corners = grown
         self._corners[v : v + new.numel()] = rows[inverse].view(-1, 8)
-        new_slots = torch.arange(v, v + new.numel(), dtype=torch.int32, device=self.device)
-        self.keys, self.slots = merge_sorted(self.keys, self.slots, new, new_slots)
+        self.voxel_slots.insert(new, torch.arange(v, v + new.numel(), dtype=torch.int32, device=self.device))
         return int(fresh.numel())
 
     def lookup(self, points: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
@@ -117,10 +123,10 @@ class SparseGrid:
         base = torch.floor(scaled)
         frac = scaled - base  # in [0, 1): the query's position inside its voxel
         coords = base.long()
-        pos, found = sorted_lookup(self.keys, encode_keys(coords, dim=0))
+        slots, found = self.voxel_slots.lookup(encode_keys(coords, dim=0))
         found &= in_key_range(coords, dim=0)
         if self.num_voxels:
-            rows = self._corners.index_select(0, self.slots.index_select(0, pos))
+            rows = self._corners.index_select(0, slots)
         else:
             rows = torch.zeros((points.shape[0], 8), dtype=torch.int32, device=points.device)
         # Per axis: weight 1 - frac for the corner at 0, frac for the corner at +1; the outer product
@@ -132,14 +138,19 @@ class SparseGrid:
 
     def contains(self, points: torch.Tensor) -> torch.Tensor:
         """(Q,) bool: whether each point lies in an allocated voxel (cheaper than `lookup`)."""
-        return self.in_keys(self.keys, points)
+        return self.in_set(self.voxel_slots, points)
 
     def observed_contains(self, points: torch.Tensor) -> torch.Tensor:
         """(Q,) bool: whether each point lies in a voxel that held a measured point (without the dilation
         band). Falls back to `contains` for grids allocated without dilation."""
-        if self.observed.numel() == 0:
+        if len(self.observed_keys) == 0:
             return self.contains(points)
-        return self.in_keys(self.observed, points)
+        return self.in_set(self.observed_keys, points)
+
+    def in_set(self, keys: SortedKeys, points: torch.Tensor) -> torch.Tensor:
+        """(Q,) bool: whether each point lies in one of the voxels (of this grid's size) in `keys`."""
+        coords = torch.floor(points / self.voxel_size).long()
+        return keys.contains(encode_keys(coords)) & in_key_range(coords)
 
     def in_keys(self, sorted_keys: torch.Tensor, points: torch.Tensor) -> torch.Tensor:
         """(Q,) bool: whether each point lies in one of the voxels (of this grid's size) `sorted_keys` names;
@@ -163,25 +174,34 @@ class SparseGrid:
     def __setstate__(self, state: dict) -> None:
         capacity = state["_corners"]
         self.__dict__.update(state)
-        if isinstance(capacity, torch.Tensor):  # an older format, which `load_checkpoint` then rejects
-            return
+        if isinstance(capacity, torch.Tensor) or "voxel_slots" not in state:
+            return  # an older format, which `load_checkpoint` then rejects
         self._corners = torch.zeros((capacity, 8), dtype=torch.int32, device=self.device)
         if self.num_voxels:
-            corner_keys = encode_keys(decode_keys(self.keys)[:, None, :] + self.offsets[None])  # (V, 8)
-            pos, _ = sorted_lookup(self.corner_keys, corner_keys)
-            self._corners[self.slots.long()] = self.corner_rows[pos]
+            keys, slots = self.voxel_slots.compact()
+            corner_keys = encode_keys(decode_keys(keys)[:, None, :] + self.offsets[None])  # (V, 8)
+            self._corners[slots.long()] = self.corner_index.lookup(corner_keys)[0]
+
+    def memory_bytes(self) -> int:
+        """Bytes of the index: the key sets and the corner table's rows in use (what `state` saves),
+        counted without merging the runs (every frame's memory figure reads it)."""
+        sets = self.voxel_slots.nbytes() + self.corner_index.nbytes() + self.observed_keys.nbytes()
+        return sets + self.corners.numel() * self.corners.element_size()
 
     def state(self) -> dict[str, torch.Tensor]:
+        keys, slots = self.voxel_slots.compact()
+        corner_keys, corner_rows = self.corner_index.compact()
         return {
-            "keys": self.keys,
-            "slots": self.slots,
+            "keys": keys,
+            "slots": slots,
             "corners": self.corners,
-            "corner_keys": self.corner_keys,
-            "corner_rows": self.corner_rows,
+            "corner_keys": corner_keys,
+            "corner_rows": corner_rows,
             "observed": self.observed,
         }
 
     def load_state(self, state: dict[str, torch.Tensor]) -> None:
-        for name in ("keys", "slots", "corner_keys", "corner_rows", "observed"):
-            setattr(self, name, state[name].to(self.device))
+        self.voxel_slots = SortedKeys.from_sorted(state["keys"], state["slots"], self.device)
+        self.corner_index = SortedKeys.from_sorted(state["corner_keys"], state["corner_rows"], self.device)
+        self.observed_keys = SortedKeys.from_sorted(state["observed"], None, self.device)
         self._corners = state["corners"].to(self.device, torch.int32).clone()

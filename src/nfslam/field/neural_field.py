@@ -392,9 +392,7 @@ class NeuralField(nn.Module):
     def memory_bytes(self) -> int:
         """Bytes held by the map: feature tables (allocated capacity) and voxel/corner index arrays."""
         total = sum(p.numel() * p.element_size() for p in self.parameters())
-        for g in self.grids:
-            total += sum(t.numel() * t.element_size() for t in g.state().values())
-        return int(total)
+        return int(total + sum(g.memory_bytes() for g in self.grids))
 
     def map_state(self) -> dict:
         """Everything needed to rebuild the field (`load_map_state`): grids, used feature rows, MLPs."""
