@@ -169,9 +169,15 @@ def write_more_results(folder: Path) -> None:
             }
         ],
     )
+    allocation = provenance(
+        "allocation", data="sim03", preset="kitti", passes=2, scans=1602,
+        ms_per_scan={"two sorted runs": [15.0 + i for i in range(8)],
+                     "one sorted array": [20.0 * (i + 1) for i in range(8)]},
+        finest_voxels=[400_000 * (i + 1) for i in range(8)],
+    )  # fmt: skip
     docs = {"mapping": mapping, "semantics": semantics, "tracking": tracking, "tracking_speed": tracking_speed,
             "mesh_eval": mesh_eval, "mesh_misses": mesh_misses, "mapping_table": mapping_table,
-            "profile": profile, "loops": loops}  # fmt: skip
+            "profile": profile, "loops": loops, "allocation": allocation}  # fmt: skip
     for name, doc in docs.items():
         (folder / f"{name}.json").write_text(json.dumps(doc))
 
@@ -229,6 +235,7 @@ def test_every_benchmark_script_renders_its_results_file(tmp_path):
         "## Mapping table",
         "## Whole-loop profile",
         "## Loop closure on full-length simulated KITTI sequences",
+        "## Allocation as the map grows",
     )
     # fmt: skip
     for text in sections:
@@ -243,7 +250,7 @@ def test_every_benchmark_script_renders_its_results_file(tmp_path):
     assert headline in readme
     assert "(No renderer for this results file" not in report
     benchmarks = ("mapping", "semantics", "tracking", "tracking_speed", "mesh_eval", "mesh_misses", "mapping_table",
-                  "profile", "loops")  # fmt: skip
+                  "profile", "loops", "allocation")  # fmt: skip
     for benchmark in benchmarks:
         assert f"- results file: `eval/results/{benchmark}.json`" in report
         assert f"- commit: `{benchmark}-commit`, 2030-01-04T00:00:00+00:00" in report
@@ -260,6 +267,8 @@ def test_every_benchmark_script_renders_its_results_file(tmp_path):
         "| TSDF (GT) | – | – | – | – | – | 44.6 | 62.7 |",
         "on the simulated `tiny` preset, frames all | C-L1 / F-score: nfslam 6.4 cm / 80.5 % |",  # headline row
         "| 05 | 2761 | nfslam | 0.383 | 0.301 | 118 | 118 | 117 | 0 | 16.5 | 1100 | 49 |",
+        "| scans | 0-200 | 200-400 |", "| finest voxels (end of the part) | 0.40 M | 0.80 M |",
+        "| one sorted array | 20.0 | 40.0 |",
     )  # fmt: skip
     assert "nfslam 0.383 → 0.301 m (118 loops, 0 false), KISS-ICP 0.383 → 0.065 m" in readme
     assert "loop closer 16.5 ms per frame (1.5 % of nfslam's frame time)" in readme
