@@ -31,6 +31,7 @@ import nfslam.geometry.sortedkeys as sortedkeys
 from nfslam.datasets import open_sequence
 from nfslam.field import NeuralField
 from nfslam.geometry import transform_points, voxel_downsample
+from nfslam.geometry.crop import range_mask
 from nfslam.runconfig import RunConfig, load_run_config
 
 TRAJECTORY = ROOT / ".." / "shared" / "data" / "kitti_gt_poses" / "03.txt"
@@ -44,9 +45,9 @@ def scans(root: Path, config: RunConfig) -> tuple[list[torch.Tensor], np.ndarray
     sequence = open_sequence("kitti", root, "00")
     pre, out = config.preprocess, []
     for i in range(len(sequence)):
-        p = torch.as_tensor(sequence[i].points[:, :3], dtype=torch.float32)
-        r = p.norm(dim=1)
-        out.append(voxel_downsample(p[(r > pre.min_range) & (r < pre.max_range)], config.mapping.voxel_size).double())
+        points = sequence[i].points[:, :3]
+        kept = torch.as_tensor(points[range_mask(points, pre.min_range, pre.max_range)], dtype=torch.float32)
+        out.append(voxel_downsample(kept, config.mapping.voxel_size).double())
     return out, np.asarray(sequence.gt_poses)
 
 

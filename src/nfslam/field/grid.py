@@ -14,7 +14,7 @@ from __future__ import annotations
 import torch
 
 from nfslam.geometry.sortedkeys import SortedKeys
-from nfslam.geometry.voxel import cube_offsets, decode_keys, encode_keys, in_key_range, sorted_lookup
+from nfslam.geometry.voxel import cube_offsets, decode_keys, encode_keys, in_key_range
 
 # Corner j of a voxel sits at offset ((j >> 2) & 1, (j >> 1) & 1, j & 1): slot order of the MLP input.
 CORNER_OFFSETS = torch.tensor([[(j >> 2) & 1, (j >> 1) & 1, j & 1] for j in range(8)], dtype=torch.long)
@@ -154,10 +154,8 @@ class SparseGrid:
 
     def in_keys(self, sorted_keys: torch.Tensor, points: torch.Tensor) -> torch.Tensor:
         """(Q,) bool: whether each point lies in one of the voxels (of this grid's size) `sorted_keys` names;
-        also for key sets derived from the grid's own, such as a mesh mask grown around `observed`."""
-        coords = torch.floor(points / self.voxel_size).long()
-        _, found = sorted_lookup(sorted_keys, encode_keys(coords))
-        return found & in_key_range(coords)
+        for key sets derived from the grid's own, such as a mesh mask grown around `observed`."""
+        return self.in_set(SortedKeys.from_sorted(sorted_keys, None, self.device), points)
 
     def voxel_coords(self) -> torch.Tensor:
         """(V, 3) integer coordinates of the allocated voxels."""

@@ -57,16 +57,19 @@ class SortedKeys:
         return values, found
 
     def contains(self, queries: torch.Tensor) -> torch.Tensor:
-        return self.lookup(queries)[1]
+        """(Q,) bool: whether each query is stored (`lookup` without gathering values)."""
+        found = torch.zeros(queries.shape, dtype=torch.bool, device=queries.device)
+        for keys, _ in self.runs:
+            if keys.numel():
+                found |= sorted_lookup(keys, queries)[1]
+        return found
 
     def insert(self, keys: torch.Tensor, values: torch.Tensor | None = None) -> None:
         """Add sorted `keys` that are not stored yet (with their `values` when the set has values)."""
-        (base, base_vals), (recent, recent_vals) = self.runs
-        recent, recent_vals = merge_sorted(recent, recent_vals, keys, values)
-        if recent.numel() > max(MIN_RECENT, RECENT_FACTOR * math.isqrt(base.numel())):
-            base, base_vals = merge_sorted(base, base_vals, recent, recent_vals)
-            recent, recent_vals = recent[:0], None if recent_vals is None else recent_vals[:0]
-        self.runs = [(base, base_vals), (recent, recent_vals)]
+        base, (recent, recent_vals) = self.runs
+        self.runs = [base, merge_sorted(recent, recent_vals, keys, values)]
+        if self.runs[1][0].numel() > max(MIN_RECENT, RECENT_FACTOR * math.isqrt(base[0].numel())):
+            self.compact()
 
     def compact(self) -> tuple[torch.Tensor, torch.Tensor | None]:
         """All keys as one sorted array (and their values), merging the runs: O(V), for whole-map uses
