@@ -16,7 +16,7 @@ from tests.conftest import run_cli
 
 # A deliberately small configuration: this file checks the loop's mechanics, not its accuracy.
 SMALL = {
-    "field": {"resolution": 0.4},
+    "field": {"resolution": 0.4, "forget_after": 2},  # rows go stale within the run: their clock resumes too
     "mapping": {"iters": 4, "batch_size": 4096, "voxel_size": 0.4, "replay": {"enabled": True}},
     "tracking": {"schedule": [1, 1, 3], "voxel_size": 1.0, "max_points": 2000},
 }

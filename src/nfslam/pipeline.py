@@ -110,7 +110,7 @@ class Pipeline:
         check_semantic_input(config, sequence)
         self.field = NeuralField.from_options(config.field, self.device, config.semantics)
         self.mapper = Mapper(self.field, config.mapping, profile=profile, semantics=config.semantics)
-        self.odometry = None if poses is not None else FieldOdometry(self.field, config.tracking)
+        self.odometry = None if poses is not None else FieldOdometry(self.field.tracking_view(), config.tracking)
         closing = self.odometry is not None and config.loop_closure.enabled
         self.loops = LoopCloser(config.loop_closure) if closing else None
 

@@ -76,6 +76,12 @@ class FieldOptions:
     extra_channels: int = 0  # outputs besides the SDF (e.g. semantic logits)
     feature_std: float = 0.01  # std of the random initial features
     seed: int = 0  # initial features and MLP weights
+    # Frames after which a feature row no scan has trained again is stale: tracking leaves its voxels out,
+    # and a scan that trains it again starts it afresh (`nfslam.field.recency`), so revisits are reconciled
+    # by the loop closer, not by the tracker jumping onto the old pass. 0 (the whole map is always current)
+    # until it is measured on the full-length sequences: on the simulated town 150 frames took the final
+    # poses from 0.105 to 0.030 m ATE, but the odometry alone from 0.144 to 0.19-0.24 m.
+    forget_after: int = 0
 
 
 @dataclass

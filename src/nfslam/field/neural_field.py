@@ -24,6 +24,7 @@ import torch
 from torch import nn
 
 from nfslam.field.grid import SparseGrid
+from nfslam.field.recency import CurrentMap, TrainingClock
 
 if TYPE_CHECKING:
     from nfslam.runconfig import FieldOptions, SemanticOptions
@@ -92,6 +93,7 @@ class NeuralField(nn.Module):
         semantic_hidden_dim: int = 32,
         semantic_classes: int = 0,
         semantic_embedding: bool = False,
+        forget_after: int = 0,
     ) -> None:
         super().__init__()
         if resolution <= 0 or levels < 1 or feature_dim < 1:
@@ -119,6 +121,7 @@ class NeuralField(nn.Module):
             nn.Parameter(self._init_rows(0)) for _ in range(levels)
         )  # (capacity, F) per level; rows >= grid.num_corners are not used yet
         self._growths: list[_Growth | None] = [None] * levels  # each table's last growth (checkpoints)
+        self.recency = TrainingClock(levels, forget_after, self.device)  # see `nfslam.field.recency`
         self._init_semantics(
             semantic_dim,
             semantic_feature_dim,
@@ -187,6 +190,7 @@ class NeuralField(nn.Module):
             feature_std=options.feature_std,
             device=device,
             seed=options.seed,
+            forget_after=options.forget_after,
             **({} if semantics is None or not semantics.enabled else semantics.field_kwargs()),
         )
 
@@ -198,6 +202,20 @@ class NeuralField(nn.Module):
     def _init_semantic_rows(self, n: int) -> torch.Tensor:
         rows = torch.randn((n, self.semantic_feature_dim), generator=self._sem_gen) * self.feature_std
         return rows.to(self.device)
+
+    @torch.no_grad()
+    def refresh(self, level: int, rows: torch.Tensor) -> None:
+        """Give `rows` of `level` new initial values, as if just allocated: what a stale row holds was fitted
+        at a pose the odometry has drifted from since (`nfslam.field.recency`)."""
+        if rows.numel() == 0:
+            return
+        self.features[level][rows] = self._init_rows(rows.numel())
+        if self.has_semantics:
+            self.semantic_features[level][rows] = self._init_semantic_rows(rows.numel())
+
+    def tracking_view(self) -> NeuralField | CurrentMap:
+        """What the tracker reads: the field itself, or with `forget_after` on only its current part."""
+        return CurrentMap(self) if self.recency.enabled else self
 
     def allocate(self, points: torch.Tensor, dilation: int = 0, shape: str = "cube") -> list[int]:
         """Allocate, at every level, the voxels containing `points` (N, 3, world frame), plus `dilation`
@@ -222,6 +240,7 @@ class NeuralField(nn.Module):
         self._growths[level] = _Growth(old.shape[0], capacity, self._gen.get_state(), self._sem_state())
         table = torch.cat((old.detach(), self._init_rows(capacity - old.shape[0])), dim=0)
         self.features[level] = nn.Parameter(table, requires_grad=old.requires_grad)
+        self.recency.grow(level, capacity)
         if self.has_semantics:
             sem = self.semantic_features[level]
             grown = torch.cat((sem.detach(), self._init_semantic_rows(capacity - sem.shape[0])), dim=0)
@@ -242,6 +261,9 @@ class NeuralField(nn.Module):
         if self.has_semantics:
             modules["semantic_features"] = self._used_rows(self.semantic_features)
         state["_modules"] = modules
+        recency = TrainingClock(0, self.recency.forget_after, self.device)
+        recency.frame, recency.trained_at = self.recency.frame, self.recency.used(self.num_corners())
+        state["recency"] = recency
         return state
 
     def __setstate__(self, state: dict) -> None:
@@ -254,6 +276,8 @@ class NeuralField(nn.Module):
             if self.has_semantics:
                 dim = self.semantic_feature_dim
                 self.semantic_features[k] = self._regrown(self.semantic_features[k], growth, growth.sem_state, dim)
+        for k, table in enumerate(self.features if hasattr(self, "recency") else ()):  # clock to the capacity
+            self.recency.grow(k, table.shape[0])
 
     def _used_rows(self, tables: nn.ParameterList) -> nn.ParameterList:
         return nn.ParameterList(
@@ -343,8 +367,9 @@ class NeuralField(nn.Module):
             raise ValueError(f"levels must be in 1..{self.num_levels}, not {levels}")
         return n
 
-    def forward(self, points: torch.Tensor, levels: int | None = None) -> FieldOutput:
-        """Field at `points` (Q, 3) with the `levels` coarsest levels active (None: all).
+    def forward(self, points: torch.Tensor, levels: int | None = None, since: int | None = None) -> FieldOutput:
+        """Field at `points` (Q, 3) with the `levels` coarsest levels active (None: all); with `since`, only
+        voxels whose corner rows were all trained from mapping frame `since` on (or never) count as allocated.
 
         A level contributes only where its voxel is allocated; `valid` marks queries allocated at the
         finest active level (a finer voxel lies inside an allocated coarser one, so all levels
@@ -357,6 +382,10 @@ class NeuralField(nn.Module):
         found = covered = torch.zeros(points.shape[0], dtype=torch.bool, device=self.device)
         for k in range(n):
             rows, weights, found = self.grids[k].lookup(points)
+            if since is not None:
+                current = self.recency.current(k, rows, since)
+                found = found & current
+                weights = weights * current[:, None].to(weights.dtype)
             if k == 0:
                 covered = found
             corner_features = self.features[k].index_select(0, rows.reshape(-1)).view(*rows.shape, -1)
@@ -365,9 +394,11 @@ class NeuralField(nn.Module):
         extra = out[:, 1:] if self.extra_channels else None
         return FieldOutput(sdf=out[:, 0], valid=found, covered=covered, extra=extra)
 
-    def sdf(self, points: torch.Tensor, levels: int | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+    def sdf(
+        self, points: torch.Tensor, levels: int | None = None, since: int | None = None
+    ) -> tuple[torch.Tensor, torch.Tensor]:
         """(sdf (Q,), valid (Q,)) with only the `levels` coarsest levels active; see `forward`."""
-        result = self.forward(points, levels)
+        result = self.forward(points, levels, since)
         return result.sdf, result.valid
 
     @torch.no_grad()
@@ -392,7 +423,7 @@ class NeuralField(nn.Module):
     def memory_bytes(self) -> int:
         """Bytes held by the map: feature tables (allocated capacity) and voxel/corner index arrays."""
         total = sum(p.numel() * p.element_size() for p in self.parameters())
-        return int(total + sum(g.memory_bytes() for g in self.grids))
+        return int(total + sum(g.memory_bytes() for g in self.grids) + self.recency.memory_bytes())
 
     def map_state(self) -> dict:
         """Everything needed to rebuild the field (`load_map_state`): grids, used feature rows, MLPs."""

@@ -60,6 +60,7 @@ class MapStats:
     samples: int = 0  # training samples inside the map
     samples_by_kind: dict[str, int] = field(default_factory=dict)
     replayed: int = 0  # replay points added this frame
+    refreshed: list[int] = field(default_factory=list)  # stale rows started afresh, per level
     new_corners: list[int] = field(default_factory=list)
     loss: float = float("nan")  # map loss of the last iteration
     labelled: int = 0  # samples with a class (semantics on)
@@ -244,11 +245,15 @@ class Mapper:
         target = torch.cat((signed_targets(ray_pts, ray_sign, nearest, opt.truncation), replay_target))
         clock.lap("nn")
 
+        stats.refreshed = self._refresh_stale(levels)
         stats.samples = int(len(samples))
         counts = torch.bincount(kinds.long(), minlength=len(KIND_NAMES)).tolist()
         stats.samples_by_kind = {name: int(c) for name, c in zip(KIND_NAMES, counts, strict=True)}
         if len(samples):
             stats.loss, stats.semantic_loss = self._optimise(levels, target, clock, semantic)
+        for k, lv in enumerate(levels):
+            self.field.recency.mark(k, lv.rows)
+        self.field.recency.tick()
         self.frames += 1
 
         if opt.replay.enabled:
@@ -271,6 +276,20 @@ class Mapper:
                 grown = self.importance[k].new_zeros((capacity, self.field.feature_dim))
                 grown[: self.importance[k].shape[0]] = self.importance[k]
                 self.importance[k] = grown
+
+    def _refresh_stale(self, levels: list[_LevelData]) -> list[int]:
+        """Start afresh the rows this frame trains that no frame has trained for `field.forget_after` frames
+        (new values, no importance): they were fitted at a pose the odometry has drifted from since, and the
+        scans that see the place now rebuild it (`nfslam.field.recency`). Returns the count per level."""
+        if not self.field.recency.enabled:
+            return []
+        counts = []
+        for k, lv in enumerate(levels):
+            rows = lv.rows[self.field.recency.stale(k, lv.rows)]
+            self.field.refresh(k, rows)
+            self.importance[k][rows] = 0.0
+            counts.append(int(rows.numel()))
+        return counts
 
     def _lookup(
         self, samples: torch.Tensor, coarsest: tuple[torch.Tensor, torch.Tensor, torch.Tensor] | None = None
