@@ -261,9 +261,7 @@ class NeuralField(nn.Module):
         if self.has_semantics:
             modules["semantic_features"] = self._used_rows(self.semantic_features)
         state["_modules"] = modules
-        recency = TrainingClock(0, self.recency.forget_after, self.device)
-        recency.frame, recency.trained_at = self.recency.frame, self.recency.used(self.num_corners())
-        state["recency"] = recency
+        state["recency"] = self.recency.trimmed(self.num_corners())
         return state
 
     def __setstate__(self, state: dict) -> None:

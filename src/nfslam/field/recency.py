@@ -31,6 +31,11 @@ if TYPE_CHECKING:
 NEVER = -1  # trained_at of a row no frame has trained yet
 
 
+def _stale(trained_at: torch.Tensor, since: int) -> torch.Tensor:
+    """Trained, but before frame `since` (never-trained rows are current)."""
+    return (trained_at != NEVER) & (trained_at < since)
+
+
 class TrainingClock:
     """Per level, (capacity,) int32: the mapping frame that last trained each feature row (`NEVER`)."""
 
@@ -66,13 +71,11 @@ class TrainingClock:
         since = self.since()
         if since is None:
             return torch.zeros(rows.shape, dtype=torch.bool, device=rows.device)
-        t = self.trained_at[level][rows.long()]
-        return (t != NEVER) & (t < since)
+        return _stale(self.trained_at[level][rows.long()], since)
 
     def current(self, level: int, corner_rows: torch.Tensor, since: int) -> torch.Tensor:
         """(Q,) bool: whether none of each query's 8 corner rows (Q, 8) is stale with respect to `since`."""
-        t = self.trained_at[level][corner_rows.long()]
-        return ((t == NEVER) | (t >= since)).all(dim=1)
+        return ~_stale(self.trained_at[level][corner_rows.long()], since).any(dim=1)
 
     def mark(self, level: int, rows: torch.Tensor) -> None:
         """`rows` were trained by the frame being mapped."""
@@ -86,9 +89,13 @@ class TrainingClock:
     def memory_bytes(self) -> int:
         return int(sum(t.numel() * t.element_size() for t in self.trained_at))
 
-    def used(self, counts: list[int]) -> list[torch.Tensor]:
-        """The rows in use of each level (checkpoints: the file follows the map, not the headroom)."""
-        return [t[:n].clone() for t, n in zip(self.trained_at, counts, strict=True)]
+    def trimmed(self, counts: list[int]) -> TrainingClock:
+        """A copy holding only the `counts` rows in use per level (checkpoints: the file follows the map,
+        not the headroom; `grow` restores the capacity)."""
+        copy = TrainingClock(0, self.forget_after, torch.device("cpu"))  # no tables of its own yet
+        copy.frame = self.frame
+        copy.trained_at = [t[:n].clone() for t, n in zip(self.trained_at, counts, strict=True)]
+        return copy
 
 
 class CurrentMap:
