@@ -17,6 +17,16 @@ mapping:
   # holds more samples near the surface, the fit pulls the surface that way (a few cm off the points).
   free_range: [0.1, 1.0]    # m before the hit
   behind_range: [0.1, 1.0]  # m behind the hit
+  # A street stays in view for ~100 frames; summed importance stiffens its rows with each of them until
+  # new scans cannot correct the map, and the tracker then follows only 60-75 % of the car's pitch and
+  # roll changes: on simulated 07 the trajectory tilted 1.2° and drifted 2.6 m in height. Keeping 0.9 of a
+  # row's importance per frame bounds it at ~10 frames' worth (07 frames 0-600: tilt 1.16° -> 0.12°).
+  importance_decay: 0.9
+  # Replaying the field's own surface near the sensor re-teaches it what it already holds, against the
+  # new scan; with the decoders frozen only the rows a scan sees are trained, so no street forgets without
+  # it. With replay on the town's odometry read 0.235 m, off 0.028 m (importance_decay 0.9 in both).
+  replay:
+    enabled: false
 tracking:
   optimizer: gn
   # Gauss–Newton iterations with the 1, 2 and 3 coarsest levels. A speed change the constant-velocity

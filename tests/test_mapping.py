@@ -204,6 +204,30 @@ def test_importance_regularisation_resists_rewriting_a_mapped_area(world) -> Non
     assert moved[0] > 0.1 and moved[1] < 0.2 * moved[0], moved
 
 
+def test_importance_decay_bounds_the_stiffness_of_a_street_kept_in_view(world) -> None:
+    """A street in view for many frames: summed importance grows with every frame and holds the map
+    against a scan 0.3 m off; kept at a fraction per frame it stays near a few frames' worth, and the
+    map still follows."""
+    scan, pose = _scan(world, 0.0)
+    shifted = pose.copy()
+    shifted[2, 3] += 0.3
+    moved, peak = [], []
+    for decay in (1.0, 0.5):
+        field = NeuralField(0.1, 3)
+        mapper = Mapper(field, _options(reg_weights=[0.01], importance_decay=decay, freeze_decoders_after=2))
+        mapper.update(scan, pose)
+        first = float(mapper.importance[0].max())
+        for _ in range(7):
+            mapper.update(scan, pose)
+        peak.append(float(mapper.importance[0].max()) / first)
+        probe = torch.from_numpy(scan[::10] + pose[:3, 3]).float()
+        before = field.sdf(probe)[0].detach()
+        mapper.update(scan, shifted)
+        moved.append(float((field.sdf(probe)[0].detach() - before).abs().mean()))
+    assert peak[0] > 6.0 and peak[1] < 3.0, peak  # summed: 13 frames' worth; kept at 0.5: 1/(1 - 0.5) = 2
+    assert moved[1] > 1.5 * moved[0], moved
+
+
 def test_replay_buffer_is_bounded_by_capacity_and_radius() -> None:
     buf = ReplayBuffer(capacity=1000, radius=20.0, voxel_size=0.1, device=torch.device("cpu"))
     pts = torch.rand(5000, 3) * 60.0 - 30.0

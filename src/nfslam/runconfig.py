@@ -141,6 +141,12 @@ class MappingOptions:
     # γ_k per level, coarse → fine: importance-weighted feature regularisation (forgetting), larger for
     # coarse levels so the whole geometry stays while details may still update.
     reg_weights: list[float] = field(default_factory=lambda: [0.01, 0.003, 0.001])
+    # Fraction of a row's importance kept each time a frame trains it, before that frame's gradient is
+    # added (1: the paper's plain sum). A sum grows with every frame that sees a row, so the streets in
+    # view stiffen the longer they stay in view, and new scans cannot correct them; a fraction below 1
+    # bounds a row's importance at about 1/(1 - fraction) frames' worth while the rows no frame trains
+    # (the streets left behind) keep theirs whole.
+    importance_decay: float = 1.0
     # Frames after which the MLPs stop training (0: never). The MLPs are shared by the whole map: if they
     # keep adapting to new streets, streets mapped long ago drift (catastrophic forgetting that no feature
     # regulariser can stop); SHINE-Mapping freezes its decoder the same way.

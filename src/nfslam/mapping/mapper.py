@@ -413,7 +413,8 @@ class Mapper:
             for k, lv in enumerate(levels):
                 field_.features[k][lv.rows] = local[k].detach()
                 if active_iters[k]:
-                    self.importance[k][lv.rows] += grad_sum[k] / active_iters[k]
+                    kept = self.importance[k][lv.rows] * opt.importance_decay
+                    self.importance[k][lv.rows] = kept + grad_sum[k] / active_iters[k]
         for p in field_.decoders.parameters():
             p.requires_grad_(True)
         semantic_value = float("nan")
