@@ -128,11 +128,27 @@ def _surface_error(field: NeuralField, probe: torch.Tensor) -> float:
     return float(field.sdf(probe)[0].detach().abs().mean())
 
 
+def _probe(scan: np.ndarray, pose: np.ndarray) -> torch.Tensor:
+    """Every 10th point of the scan in the world frame: where the mapped surface should be."""
+    return torch.from_numpy(scan[::10] + pose[:3, 3]).float()
+
+
+def _moved_by_a_shifted_scan(field: NeuralField, mapper: Mapper, scan: np.ndarray, pose: np.ndarray) -> float:
+    """Mean change of the SDF on the mapped surface when `scan` is mapped once more from 0.3 m above
+    `pose` (as a bad pose would give): how far the map gives way to it."""
+    shifted = pose.copy()
+    shifted[2, 3] += 0.3
+    probe = _probe(scan, pose)
+    before = field.sdf(probe)[0].detach()
+    mapper.update(scan, shifted)
+    return float((field.sdf(probe)[0].detach() - before).abs().mean())
+
+
 def test_the_first_scan_gets_its_own_iteration_budget(world) -> None:
     """The first scan alone is the map the second is tracked against: `first_frame_iters` fits it closer,
     and the frames after it are back to `iters`."""
     scan, pose = _scan(world, 0.0)
-    probe = torch.from_numpy(scan[::10] + pose[:3, 3]).float()
+    probe = _probe(scan, pose)
     errors = []
     for first in (0, 60):
         field = NeuralField(0.1, 3)
@@ -188,18 +204,13 @@ def test_a_saved_mapper_holds_only_its_rows_in_use_and_maps_on_identically(world
 def test_importance_regularisation_resists_rewriting_a_mapped_area(world) -> None:
     """A scan of A shifted by 0.3 m (as a bad pose would give) moves the protected map far less."""
     scan, pose = _scan(world, 0.0)
-    shifted = pose.copy()
-    shifted[2, 3] += 0.3
     moved = []
     for gamma in (0.0, 0.01):
         field = NeuralField(0.1, 3)
         mapper = Mapper(field, _options(reg_weights=[gamma, gamma, gamma], freeze_decoders_after=2))
         for _ in range(2):
             mapper.update(scan, pose)
-        probe = torch.from_numpy(scan[::10] + pose[:3, 3]).float()
-        before = field.sdf(probe)[0].detach()
-        mapper.update(scan, shifted)
-        moved.append(float((field.sdf(probe)[0].detach() - before).abs().mean()))
+        moved.append(_moved_by_a_shifted_scan(field, mapper, scan, pose))
         assert mapper.importance[0].abs().sum() > 0
     assert moved[0] > 0.1 and moved[1] < 0.2 * moved[0], moved
 
@@ -209,8 +220,6 @@ def test_importance_decay_bounds_the_stiffness_of_a_street_kept_in_view(world) -
     against a scan 0.3 m off; kept at a fraction per frame it stays near a few frames' worth, and the
     map still follows."""
     scan, pose = _scan(world, 0.0)
-    shifted = pose.copy()
-    shifted[2, 3] += 0.3
     moved, peak = [], []
     for decay in (1.0, 0.5):
         field = NeuralField(0.1, 3)
@@ -220,10 +229,7 @@ def test_importance_decay_bounds_the_stiffness_of_a_street_kept_in_view(world) -
         for _ in range(7):
             mapper.update(scan, pose)
         peak.append(float(mapper.importance[0].max()) / first)
-        probe = torch.from_numpy(scan[::10] + pose[:3, 3]).float()
-        before = field.sdf(probe)[0].detach()
-        mapper.update(scan, shifted)
-        moved.append(float((field.sdf(probe)[0].detach() - before).abs().mean()))
+        moved.append(_moved_by_a_shifted_scan(field, mapper, scan, pose))
     assert peak[0] > 6.0 and peak[1] < 3.0, peak  # summed: 13 frames' worth; kept at 0.5: 1/(1 - 0.5) = 2
     assert moved[1] > 1.5 * moved[0], moved
 

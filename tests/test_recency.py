@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import copy
 
-import numpy as np
 import pytest
 import torch
 
@@ -13,7 +12,7 @@ from nfslam.field import NeuralField
 from nfslam.field.recency import NEVER, TrainingClock
 from nfslam.mapping import Mapper
 from tests.conftest import saved_and_loaded, small_scene_mapping_options
-from tests.test_mapping import STREET_B, _scan, world  # noqa: F401  (the two-street scene fixture)
+from tests.test_mapping import STREET_B, _probe, _scan, world  # noqa: F401  (the two-street scene fixture)
 
 
 def test_a_row_is_stale_once_no_frame_has_trained_it_for_forget_after_frames() -> None:
@@ -34,10 +33,6 @@ def test_a_row_is_stale_once_no_frame_has_trained_it_for_forget_after_frames() -
     off.grow(0, 4)
     off.mark(0, rows)
     assert off.since() is None and not off.stale(0, rows).any() and off.trained_at[0].numel() == 0  # off: no table
-
-
-def _probe(scan: np.ndarray, pose: np.ndarray) -> torch.Tensor:
-    return torch.from_numpy(scan[::10] + pose[:3, 3]).float()
 
 
 def _map_a_then_b(forget_after: int, world) -> tuple[NeuralField, Mapper]:  # noqa: F811
