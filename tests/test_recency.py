@@ -4,13 +4,17 @@ from the scans that see them again, instead of blended with what a drifted pose 
 from __future__ import annotations
 
 import copy
+from pathlib import Path
 
 import pytest
 import torch
 
+from nfslam.datasets import open_sequence
 from nfslam.field import NeuralField
 from nfslam.field.recency import NEVER, TrainingClock
 from nfslam.mapping import Mapper
+from nfslam.pipeline import Pipeline
+from nfslam.runconfig import load_run_config
 from tests.conftest import saved_and_loaded, small_scene_mapping_options
 from tests.test_mapping import STREET_B, _probe, _scan, world  # noqa: F401  (the two-street scene fixture)
 
@@ -91,3 +95,17 @@ def test_the_clock_is_checkpointed_with_the_rows_in_use_only(mapped) -> None:
         assert loaded.recency.trained_at[k].shape == field.recency.trained_at[k].shape
         assert torch.equal(loaded.recency.trained_at[k], field.recency.trained_at[k])
     assert loaded.recency.frame == field.recency.frame == 4 and loaded.recency.forget_after == 2
+
+
+def test_the_clock_runs_only_where_a_loop_closer_takes_the_revisits(sim_tiny: Path) -> None:
+    """Without a loop closer (loop closure off, or mapping given poses) the tracker reads the whole map:
+    registering a scan to the old pass is then the only correction a revisit gets."""
+    seq = open_sequence("kitti", sim_tiny, "00")
+    closing = load_run_config("kitti", {"field": {"forget_after": 2}})
+    open_loop = load_run_config("kitti", {"field": {"forget_after": 2}, "loop_closure": {"enabled": False}})
+    assert load_run_config("kitti").field.forget_after > 0  # the preset tracks against the recent map
+    with_loops = Pipeline(closing, seq)
+    assert with_loops.field.recency.enabled and with_loops.odometry.tracker.field is not with_loops.field
+    without = Pipeline(open_loop, seq)
+    assert not without.field.recency.enabled and without.odometry.tracker.field is without.field
+    assert not Pipeline(closing, seq, seq.gt_poses).field.recency.enabled

@@ -29,7 +29,7 @@ from nfslam.geometry.deskew import deskew, sweep_motion
 from nfslam.geometry.transforms import so3_log
 from nfslam.loops import LoopCloser
 from nfslam.mapping import Mapper, MapStats
-from nfslam.runconfig import RunConfig
+from nfslam.runconfig import FieldOptions, RunConfig
 from nfslam.stageclock import StageClock
 
 
@@ -88,6 +88,15 @@ def check_semantic_input(config: RunConfig, sequence: Sequence) -> None:
         )
 
 
+def field_options(config: RunConfig, closing: bool) -> FieldOptions:
+    """The field as configured, with `forget_after` only where a loop closer runs. The clock hands a
+    revisit to the loop closer; without one (`--no-loop-closure`, or mapping given poses) registering the
+    scan to the old pass is the only correction a revisit gets, and rebuilding the place from the new scans
+    only throws map away (simulated 05: odometry 0.287 m ATE with the whole map tracked, 0.521 m with the
+    last 150 frames' map)."""
+    return config.field if closing else dataclasses.replace(config.field, forget_after=0)
+
+
 class Pipeline:
     """SLAM (tracking in the field, then mapping) or, with given poses, mapping alone."""
 
@@ -108,10 +117,10 @@ class Pipeline:
         self.poses = None if poses is None else np.asarray(poses, dtype=np.float64)
         self.semantics = config.semantics.enabled
         check_semantic_input(config, sequence)
-        self.field = NeuralField.from_options(config.field, self.device, config.semantics)
+        closing = poses is None and config.loop_closure.enabled
+        self.field = NeuralField.from_options(field_options(config, closing), self.device, config.semantics)
         self.mapper = Mapper(self.field, config.mapping, profile=profile, semantics=config.semantics)
         self.odometry = None if poses is not None else FieldOdometry(self.field.tracking_view(), config.tracking)
-        closing = self.odometry is not None and config.loop_closure.enabled
         self.loops = LoopCloser(config.loop_closure) if closing else None
 
     def checkpoint_state(self, next_frame: int) -> dict:

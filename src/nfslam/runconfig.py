@@ -78,9 +78,9 @@ class FieldOptions:
     seed: int = 0  # initial features and MLP weights
     # Frames after which a feature row no scan has trained again is stale: tracking leaves its voxels out,
     # and a scan that trains it again starts it afresh (`nfslam.field.recency`), so revisits are reconciled
-    # by the loop closer, not by the tracker jumping onto the old pass. 0 (the whole map is always current)
-    # until it is measured on the full-length sequences: on the simulated town 150 frames took the final
-    # poses from 0.105 to 0.030 m ATE, but the odometry alone from 0.144 to 0.19-0.24 m.
+    # by the loop closer, not by the tracker jumping onto the old pass. 0: the whole map is always current
+    # (the kitti preset: 150). Only while loop closure runs (`pipeline.field_options`): without a loop
+    # closer the jump onto the old pass is the only correction a revisit gets.
     forget_after: int = 0
 
 
