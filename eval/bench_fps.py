@@ -1,12 +1,19 @@
 """Whole-loop speed of SLAM (track + map) on KITTI tiny: frames per second and ATE, per preset variant.
 
-    python eval/bench_fps.py [--root KITTI] [--preset kitti] [--rounds 3] [--out eval/results/fps.json]
+    python eval/bench_fps.py [--root KITTI] [--preset kitti] [--rounds 3] [--baseline TREE]
+                             [--out eval/results/fps.json]
 
 Runs the pipeline over all 25 scans of `../shared/data/kitti00_tiny` (SemanticKITTI poses as reference),
 `rounds` times, alternating the variants in one process so that they see the same machine state (its
 speed changes by up to 1.5x from minute to minute): the preset as it ships, and the same with the pose
 search off (`tracking.search: false`), which is the cost of the robustness checks. Run it alone: a second
 busy process slows torch's kernels many times over.
+
+With `--baseline TREE` (another checkout of nfslam, e.g. `git worktree add /tmp/base HEAD~3`), every round
+also runs the preset with that tree's code, in a child process that imports nfslam from `TREE/src`, and
+the preset with this tree's code in a child process of its own (a fresh process each, as a user's run;
+a process that has run SLAM before runs it at another speed): a speed-up is then the ratio of two medians
+measured in the same minutes, which the machine's drift from hour to hour (up to 1.5x) does not touch.
 """
 
 from __future__ import annotations
@@ -63,6 +70,19 @@ def run_once(config: RunConfig, root: Path) -> dict:
     return {"frames": n, "fps": n / (sum(loop_ms) / 1000.0), "wall_fps": n / wall, "ate_m": ate, "flagged": flagged}
 
 
+def run_child(tree: Path, preset: str, root: Path) -> dict:
+    """`run_once` with the code of the checkout `tree`, in a child process (its nfslam first on the path)."""
+    env = {**os.environ, "PYTHONPATH": str(tree / "src")}
+    cmd = [sys.executable, __file__, "--one-run", "--preset", preset, "--root", str(root)]
+    out = subprocess.run(cmd, capture_output=True, text=True, env=env, check=True).stdout
+    return json.loads(out.strip().splitlines()[-1])
+
+
+def tree_commit(tree: Path) -> str:
+    out = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, cwd=tree)
+    return out.stdout.strip() or tree.name
+
+
 def machine() -> dict:
     return {"cores": os.cpu_count(), "torch": torch.__version__, "threads": torch.get_num_threads(), "device": "cpu"}
 
@@ -77,15 +97,30 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--root", type=Path, default=KITTI_TINY)
     parser.add_argument("--preset", default="kitti")
     parser.add_argument("--rounds", type=int, default=3)
+    parser.add_argument("--baseline", type=Path, help="another nfslam checkout, timed in the same rounds")
     parser.add_argument("--out", type=Path, default=ROOT / "eval" / "results" / "fps.json")
+    parser.add_argument("--one-run", action="store_true", help=argparse.SUPPRESS)  # a baseline's child process
     args = parser.parse_args(argv)
     if not (args.root / "sequences" / "00").is_dir():
         sys.exit(f"error: {args.root}: no KITTI sequence 00 there")
+    if args.one_run:
+        print(json.dumps(run_once(load_run_config(args.preset), args.root)))
+        return
+    if args.baseline is not None and not (args.baseline / "src" / "nfslam").is_dir():
+        sys.exit(f"error: {args.baseline}: not an nfslam checkout (no src/nfslam)")
     configs = variants(args.preset)
     runs: dict[str, list[dict]] = {name: [] for name in configs}
+    baseline = None if args.baseline is None else f"{args.preset} at {tree_commit(args.baseline)}"
+    if baseline is not None:
+        runs[baseline] = []
     for _ in range(args.rounds):
         for name, config in configs.items():
-            runs[name].append(run_once(config, args.root))
+            if baseline is not None and name == args.preset:
+                runs[name].append(run_child(ROOT, args.preset, args.root))
+            else:
+                runs[name].append(run_once(config, args.root))
+        if baseline is not None:
+            runs[baseline].append(run_child(args.baseline, args.preset, args.root))
     table = Table(title=f"KITTI 00 frames 0-24, whole loop, {args.rounds} rounds (median; range)")
     for column in ("variant", "fps (track + map)", "fps (wall, start-up included)", "ATE m", "flagged"):
         table.add_column(column, justify="left" if column == "variant" else "right")
@@ -109,6 +144,10 @@ def main(argv: list[str] | None = None) -> None:
         "command": " ".join(["python", *sys.argv]),
         "results": summary,
     }
+    if baseline is not None:
+        ratio = summary[args.preset]["fps_median"] / summary[baseline]["fps_median"]
+        doc["baseline"] = {"variant": baseline, "commit": baseline.rsplit(" ", 1)[-1], "fps_ratio": ratio}
+        console.print(f"{args.preset}: {ratio:.2f}x the fps of {baseline} (medians of the same rounds)")
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(doc, indent=2) + "\n")
     console.print(f"wrote {args.out}")

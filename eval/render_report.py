@@ -179,7 +179,8 @@ def scripts_section(eval_dir: Path, benchmarks: set[str]) -> list[str]:
 def fps_variants(doc: dict) -> tuple[str, dict, dict | None]:
     """(preset, its figures, the search-off variant's figures or None)."""
     results = doc.get("results", {})
-    main = next(k for k in results if not k.endswith(", search off"))
+    other = doc.get("baseline", {}).get("variant")
+    main = next(k for k in results if not k.endswith(", search off") and k != other)
     return main, results[main], results.get(f"{main}, search off")
 
 
@@ -203,7 +204,9 @@ def rows_kitti_tiny(docs: dict[str, dict]) -> list[tuple[str, str, str, str]]:
         figures.append(f"KISS-ICP ATE {kitti1['kiss_ate_m']:.3f} m")
     if fps is not None:
         speed = f"nfslam {main['fps_median']:.2f} fps (track + map, median of {len(main['runs'])} runs"
-        speed += f"; {off['fps_median']:.2f} with the pose search off)" if off else ")"
+        speed += f"; {off['fps_median']:.2f} with the pose search off" if off else ""
+        base = fps.get("baseline")
+        speed += f"; {base['fps_ratio']:.2f}× the fps of {base['commit']} in the same runs)" if base else ")"
         figures.append(speed)
         commands.append(f"`{fps.get('command', '')}`")
         machines.append(machine_of(fps))

@@ -321,3 +321,17 @@ def test_readme_without_markers_is_an_error(tmp_path):
     write_results(tmp_path / "results")
     with pytest.raises(ValueError, match="figures:begin"):
         render_report.render(tmp_path / "results", "# no markers\n")
+
+
+def test_a_baseline_variant_is_a_ratio_in_the_headline_not_the_preset(tmp_path):
+    write_results(tmp_path / "results")
+    path = tmp_path / "results" / "fps.json"
+    doc = json.loads(path.read_text())
+    base = [{"frames": 25, "fps": f, "wall_fps": f - 0.1, "ate_m": 0.0127, "flagged": 0} for f in (2.0, 1.9, 2.1)]
+    doc["results"]["kitti at 1a2b3c4"] = {"fps_median": 2.0, "wall_fps_median": 1.9, "runs": base}
+    doc["baseline"] = {"variant": "kitti at 1a2b3c4", "commit": "1a2b3c4", "fps_ratio": 1.25}
+    path.write_text(json.dumps(doc))
+    readme, report = render_report.render(tmp_path / "results", README)
+    kitti = headline_rows(readme)[0]
+    assert "nfslam 2.50 fps" in kitti and "1.25× the fps of 1a2b3c4 in the same runs" in kitti
+    assert "| kitti at 1a2b3c4 | 3 | 2.00 |" in report
