@@ -78,17 +78,13 @@ def run_child(tree: Path, preset: str, root: Path) -> dict:
     return json.loads(out.strip().splitlines()[-1])
 
 
-def tree_commit(tree: Path) -> str:
-    out = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, cwd=tree)
-    return out.stdout.strip() or tree.name
-
-
 def machine() -> dict:
     return {"cores": os.cpu_count(), "torch": torch.__version__, "threads": torch.get_num_threads(), "device": "cpu"}
 
 
-def commit() -> str:
-    out = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, cwd=ROOT)
+def commit(tree: Path = ROOT) -> str:
+    """The commit checked out in `tree` (this checkout by default)."""
+    out = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, cwd=tree)
     return out.stdout.strip() or "unknown"
 
 
@@ -110,7 +106,8 @@ def main(argv: list[str] | None = None) -> None:
         sys.exit(f"error: {args.baseline}: not an nfslam checkout (no src/nfslam)")
     configs = variants(args.preset)
     runs: dict[str, list[dict]] = {name: [] for name in configs}
-    baseline = None if args.baseline is None else f"{args.preset} at {tree_commit(args.baseline)}"
+    base_commit = None if args.baseline is None else commit(args.baseline)[:7]
+    baseline = None if base_commit is None else f"{args.preset} at {base_commit}"
     if baseline is not None:
         runs[baseline] = []
     for _ in range(args.rounds):
@@ -146,7 +143,7 @@ def main(argv: list[str] | None = None) -> None:
     }
     if baseline is not None:
         ratio = summary[args.preset]["fps_median"] / summary[baseline]["fps_median"]
-        doc["baseline"] = {"variant": baseline, "commit": baseline.rsplit(" ", 1)[-1], "fps_ratio": ratio}
+        doc["baseline"] = {"variant": baseline, "commit": base_commit, "fps_ratio": ratio}
         console.print(f"{args.preset}: {ratio:.2f}x the fps of {baseline} (medians of the same rounds)")
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(doc, indent=2) + "\n")
