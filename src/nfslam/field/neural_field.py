@@ -308,6 +308,14 @@ class NeuralField(nn.Module):
         """Level `level`'s raw output (Q, 1 + extra) for gathered corner features and weights."""
         return self.decoders[level](self.corner_inputs_of(corner_features, weights))
 
+    def decode_gathered(self, level: int, gathered: torch.Tensor, weights: torch.Tensor) -> torch.Tensor:
+        """`decode` for corner features gathered column-major, (F, Q, 8) (`nfslam.mapping.columns`): the
+        weighting runs in that layout and one copy puts the inputs in the decoder's (corner, feature) order."""
+        z = gathered * weights
+        if self.corner_inputs == "concat":
+            return self.decoders[level](z.permute(1, 2, 0).reshape(z.shape[1], -1))
+        return self.decoders[level](z.sum(dim=2).T)
+
     def decode_semantic(self, level: int, corner_features: torch.Tensor, weights: torch.Tensor) -> torch.Tensor:
         """Level `level`'s semantic output (Q, semantic_dim) for gathered semantic corner features."""
         return self.semantic_decoders[level](self.corner_inputs_of(corner_features, weights))

@@ -37,6 +37,7 @@ import torch.nn.functional as F
 
 from nfslam.field import NeuralField
 from nfslam.geometry import transform_points, voxel_downsample, voxel_keys
+from nfslam.mapping.columns import gathered_corners
 from nfslam.mapping.replay import ReplayBuffer
 from nfslam.mapping.sampler import (
     BEHIND,
@@ -313,7 +314,7 @@ class Mapper:
             mark.index_fill_(0, flat, 1)
             mark[sentinel] = 0
             unique = torch.nonzero(mark).squeeze(1)
-            remap = (torch.cumsum(mark, 0, dtype=torch.int32) - 1).clamp_(min=0).long()
+            remap = (torch.cumsum(mark, 0, dtype=torch.int32) - 1).clamp_(min=0)
             local = remap.index_select(0, flat).view(rows.shape)
             out.append(_LevelData(rows=unique, local=local, weights=weights, found=found.float()))
         return out
@@ -346,9 +347,12 @@ class Mapper:
         opt, field_ = self.options, self.field
         n_levels = field_.num_levels
         train_decoders = not (opt.freeze_decoders_after and self.frames >= opt.freeze_decoders_after)
-        local = [field_.features[k].detach()[lv.rows].clone().requires_grad_(True) for k, lv in enumerate(levels)]
+        # Frame-local tables are (F, U): column-major, for the fast backward of `gather_columns`.
+        local = [
+            field_.features[k].detach()[lv.rows].T.contiguous().requires_grad_(True) for k, lv in enumerate(levels)
+        ]
         anchor = [t.detach().clone() for t in local]  # w_prev of the regulariser: the rows at frame start
-        omega = [self.importance[k][lv.rows] for k, lv in enumerate(levels)]
+        omega = [self.importance[k][lv.rows].T.contiguous() for k, lv in enumerate(levels)]
         grad_sum = [torch.zeros_like(t) for t in local]
         active_iters = [0] * n_levels
         for p in field_.decoders.parameters():
@@ -375,11 +379,10 @@ class Mapper:
                 # the same batches as indexing with perm[cursor:cursor + batch] at every iteration, at a
                 # fraction of the cost (advanced indexing of four arrays per level per iteration was
                 # ~15 % of a mapping step on the CPU).
+                # A level's arrays are shuffled when it is first active in the pass: the coarse-to-fine
+                # schedule leaves the finer levels out of the first passes.
                 perm = torch.randperm(n, generator=self._cpu_gen).to(self.device)
-                shuffled = [
-                    (lv.local.index_select(0, perm), lv.weights.index_select(0, perm), lv.found.index_select(0, perm))
-                    for lv in levels
-                ]
+                shuffled: dict[int, tuple[torch.Tensor, ...]] = {}
                 shuffled_target = target.index_select(0, perm)
                 cursor = 0
             window = slice(cursor, cursor + batch)
@@ -387,9 +390,11 @@ class Mapper:
             active = self.active_levels(it, iters)
             pred = target.new_zeros(batch)
             for k in range(active):
+                if k not in shuffled:
+                    lv = levels[k]
+                    shuffled[k] = tuple(t.index_select(0, perm) for t in (lv.local, lv.weights, lv.found))
                 corners, weights, found = (t[window] for t in shuffled[k])
-                corner_features = local[k].index_select(0, corners.reshape(-1)).view(batch, 8, -1)
-                out = field_.decode(k, corner_features, weights)[:, 0]
+                out = field_.decode_gathered(k, gathered_corners(local[k], corners), weights)[:, 0]
                 pred = pred + out * found
             loss = self._map_loss(pred, shuffled_target[window])
             total = loss if sem is None else loss + sem.loss(active)
@@ -411,10 +416,10 @@ class Mapper:
             clock.lap("optimizer")
         with torch.no_grad():
             for k, lv in enumerate(levels):
-                field_.features[k][lv.rows] = local[k].detach()
+                field_.features[k][lv.rows] = local[k].detach().T
                 if active_iters[k]:
                     kept = self.importance[k][lv.rows] * opt.importance_decay
-                    self.importance[k][lv.rows] = kept + grad_sum[k] / active_iters[k]
+                    self.importance[k][lv.rows] = kept + grad_sum[k].T / active_iters[k]
         for p in field_.decoders.parameters():
             p.requires_grad_(True)
         semantic_value = float("nan")
