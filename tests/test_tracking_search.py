@@ -116,6 +116,40 @@ def test_a_scan_of_another_place_is_flagged() -> None:
     assert result.flags != ""
 
 
+def scan_partly_off_map(pose: torch.Tensor, seed: int, fraction: float) -> np.ndarray:
+    """A hall scan with `fraction` of its points lifted 30 m, above the roof and off the map: each costs
+    the fit's maximum wherever the scan is put, so the fraction sets how well the scan fits."""
+    pts = hall_scan(pose, seed=seed)
+    pts[: int(fraction * len(pts)), 2] += 30.0
+    return pts.numpy()
+
+
+def test_frames_after_a_flagged_one_stay_flagged_until_one_fits_as_before() -> None:
+    """A scan of another place is flagged; the next scan, at the right pose but fitting 1.4x worse than
+    the recent ones (under the 1.6x that flags a frame on its own), is flagged "recovering", since its
+    prediction came from an untrusted pose; a scan that fits as the recent ones did clears it. Without
+    the lost frame, the same 1.4x scan is not flagged."""
+    poses = [street_pose(-6.0 + k) for k in range(8)]
+
+    def run(lose: bool) -> list[str]:
+        odometry = FieldOdometry(TruncatedHall(), TrackingOptions(schedule=[3, 3, 12]), poses[0].numpy())
+        flags = []
+        for k, true in enumerate(poses):
+            scan = scan_partly_off_map(true, k, 0.28 if k == 6 else 0.2)
+            if k == 5 and lose:
+                scan = hall_scan(true, seed=9, scale=2.0).numpy()
+            pose, result = odometry.estimate(scan, k)
+            odometry.accept(pose, None, result)
+            flags.append("" if result is None else result.flags)
+            if k >= 6:
+                assert pose_error(torch.as_tensor(pose), true)[0] < 0.05
+        return flags
+
+    lost = run(lose=True)
+    assert lost[5] not in ("", "recovering") and lost[6:] == ["recovering", ""], lost
+    assert run(lose=False)[5:] == ["", "", ""]
+
+
 def test_prediction_scales_with_the_time_since_the_last_scan() -> None:
     poses = [planar(k * 1.0, 0.0, k * 2.0).numpy() for k in range(2)]
     predicted = constant_velocity(poses, np.eye(4), [0.0, 0.1], 0.4)  # two scans dropped

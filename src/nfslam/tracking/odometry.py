@@ -15,12 +15,12 @@ import numpy as np
 import torch
 
 from nfslam.geometry.deskew import sweep_motion
-from nfslam.geometry.transforms import se3_exp, se3_log
+from nfslam.geometry.transforms import se3_exp, se3_log, so3_log
 from nfslam.geometry.voxel import voxel_downsample
 from nfslam.stageclock import StageClock
 from nfslam.tracking.options import TrackingOptions
 from nfslam.tracking.search import motion_hypotheses, search_pose
-from nfslam.tracking.tracker import SignedDistanceField, Tracker, TrackResult
+from nfslam.tracking.tracker import DEGENERATE, SignedDistanceField, Tracker, TrackResult
 
 
 def constant_velocity(
@@ -71,8 +71,26 @@ def _metres_and_radians(steps: list[float]) -> list[float]:
     return [float(v) for v in steps[:2]] + [float(np.radians(v)) for v in steps[2:]]
 
 
+RECOVERING = "recovering"  # the flag of a frame after a flagged one that does not yet fit as the recent ones did
+
+
+def _untrusted(result: TrackResult, jumped: bool) -> bool:
+    """Whether the next frame's prediction starts from a pose nothing vouches for: a fall-back to the
+    prediction, a poor-fit pose the search `jumped` to (out of the basin the tracker reached from the
+    prediction), or a frame still recovering. A poor fit where the tracker from the prediction ended is
+    not: there the motion and the tracker agree and the scene fits worse (a street that opens up: on the
+    motion bench's 3 m-per-frame drive the fit rose 1.6x over ten frames at 2 cm of error), and the
+    frames after it were flagged for nothing."""
+    if result.flags in ("", DEGENERATE):
+        return False
+    return result.flags != "poor-fit" or jumped
+
+
 class FieldOdometry:
     """Poses of consecutive scans from a field that the mapper trains with them as they come."""
+
+    recovering = False  # the last accepted frame's pose was untrusted (`_untrusted`): the next must fit well
+    jumped = False  # the last estimate's pose is the search's, out of the tracker's basin from the prediction
 
     def __init__(self, field: SignedDistanceField, options: TrackingOptions, origin: np.ndarray | None = None):
         self.options = options
@@ -112,6 +130,7 @@ class FieldOdometry:
 
     def _estimate(self, points: np.ndarray, index: int, time: float | None) -> tuple[np.ndarray, TrackResult | None]:
         prediction = constant_velocity(self.poses, self.origin, self.times, time, self.options.roll_pitch_rate)
+        self.jumped = False
         if not self.poses:
             return prediction, None
         o = self.options
@@ -128,6 +147,7 @@ class FieldOdometry:
             velocity = None if no_motion_yet else _velocity(self.poses, self.times, time, o.roll_pitch_rate)
             alternative = self._searched(pts, velocity, index, result.pose)
             if not alternative.flags and (result.flags or alternative.fit < result.fit):
+                self.jumped = self._apart(alternative.pose, result.pose)
                 result = alternative
         return self._checked(result)
 
@@ -146,10 +166,24 @@ class FieldOdometry:
 
     def _checked(self, result: TrackResult) -> tuple[np.ndarray, TrackResult]:
         """The pose of `result`, flagged "poor-fit" when it converged but fits the map worse than the
-        recent frames by the factor `lost_ratio`."""
-        if not result.flags and self._worse(result.fit, self.reference_fit(), self.options.lost_ratio):
-            result = dataclasses.replace(result, flags="poor-fit")
+        recent frames by the factor `lost_ratio`; right after a flagged frame, "recovering" already when it
+        fits worse by `recover_ratio` (the motion it was predicted from is not to be trusted)."""
+        o = self.options
+        if not result.flags:
+            reference = self.reference_fit()
+            if self._worse(result.fit, reference, o.lost_ratio):
+                result = dataclasses.replace(result, flags="poor-fit")
+            elif self.recovering and self._worse(result.fit, reference, o.recover_ratio):
+                result = dataclasses.replace(result, flags=RECOVERING)
         return result.pose.cpu().numpy().astype(np.float64), result
+
+    def _apart(self, a: torch.Tensor, b: torch.Tensor) -> bool:
+        """Whether poses `a` and `b` differ by more than the pose search's finest steps (`search_min_steps`,
+        its resolution: closer than that, they are one minimum)."""
+        delta = torch.linalg.inv(b.to(torch.float64)) @ a.to(torch.float64)
+        steps = _metres_and_radians(self.options.search_min_steps)
+        angle = float(so3_log(delta[:3, :3].cpu()).norm())
+        return float(delta[:3, 3].norm()) > min(steps[:2]) or angle > min(steps[2:])
 
     def _worse(self, fit: float, reference: float | None, ratio: float) -> bool:
         """`fit` is worse than the reference by the factor `ratio` and by the margin `fit_margin`."""
@@ -210,5 +244,6 @@ class FieldOdometry:
         for longer (a street that opens up) the reference follows it instead of flagging every frame."""
         self.poses.append(np.asarray(pose, dtype=np.float64))
         self.times.append(float("nan") if time is None else float(time))
-        if result is not None and result.flags in ("", "poor-fit") and np.isfinite(result.fit):
+        self.recovering = result is not None and _untrusted(result, self.jumped)
+        if result is not None and result.flags in ("", "poor-fit", RECOVERING) and np.isfinite(result.fit):
             self.fits.append(result.fit)

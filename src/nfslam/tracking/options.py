@@ -60,6 +60,11 @@ class TrackingOptions:
     young_frames: int = 6
     # flag the pose ("poor-fit") when even the best pose found fits worse than that median × this
     lost_ratio: float = 1.6
+    # after a frame that fell back to the prediction or was moved by the search and still flagged, the frames
+    # that follow are flagged too ("recovering") until one fits within the median × this: their prediction
+    # comes from a pose nothing vouches for, so the fit is the only evidence left (deskew off at 6° per
+    # frame: a frame 0.28 m off after a lost one fitted 1.55× worse)
+    recover_ratio: float = 1.2
     # ... and by at least this much (a fit cost is a mean in [0, 1]; a scan at its true pose in a mature
     # street map costs 0.25-0.45): ratios of near-zero costs say nothing
     fit_margin: float = 0.05
