@@ -2,6 +2,7 @@
 
     python eval/bench_sequences.py [--seqs 03,07,05,00] [--work /tmp/bench_sequences]
                                    [--out eval/results/sequences.json] [--frames A:B] [--render]
+                                   [--mesh-only] [--mesh-frames A:B]
 
 Each sequence is simulated along its official ground-truth trajectory (`../shared/data/kitti_gt_poses/SS.txt`;
 00: `../shared/data/kitti00_trajectories/KITTI_00_gt.txt`) with `nfslam simulate OUT --trajectory FILE`:
@@ -19,6 +20,8 @@ whole run) and the offset between them (RMS of the estimated minus the true disp
 frames: how far apart the two passes put the same street, the doubled walls a map would show), and the map
 memory each pass added per 100 m. PNG plots (memory vs distance, time per frame vs frame) go beside the
 results file, under `eval/figures/`. `--render` prints the Markdown report of the results file only.
+`--mesh-only` measures the own- vs gt-pose mesh cut of the named sequences alone, into their existing
+records (the mesh row names its own commit and command).
 
 Simulations and runs are cached under `--work` (a completed run is not redone). Run it alone: the fps
 figures are only as good as the machine's idleness.
@@ -295,18 +298,36 @@ def markdown(doc: dict) -> str:
         "Mesh with nfslam's own poses against the mesh with ground-truth poses (eval-mesh, no alignment):",
         "",
     ]
-    lines += ["| sequence | frames | C-L1 own cm | C-L1 gt poses cm | ratio | F own | F gt poses | ratio |",
-              "|---|---|---:|---:|---:|---:|---:|---:|"]  # fmt: skip
+    lines += ["| sequence | frames | C-L1 own cm | C-L1 gt poses cm | ratio | F own | F gt poses | ratio | commit |",
+              "|---|---|---:|---:|---:|---:|---:|---:|---|"]  # fmt: skip
     for r in doc.get("records", []):
         if "mesh" in r:
             m = r["mesh"]
             lines.append(
                 f"| {r['seq']} | {m['frames']} | {100 * m['own']['chamfer_l1']:.1f} | "
                 f"{100 * m['gt']['chamfer_l1']:.1f} | "
-                f"{m['c_l1_ratio']:.2f} | {m['own']['fscore']:.1f} | {m['gt']['fscore']:.1f} | {m['f_ratio']:.2f} |"
+                f"{m['c_l1_ratio']:.2f} | {m['own']['fscore']:.1f} | {m['gt']['fscore']:.1f} | {m['f_ratio']:.2f} | "
+                f"`{m.get('git', r.get('git', {})).get('commit', '?')[:7]}` |"
             )
     lines += ["", "![map memory](../figures/sequences_memory.png) ![time per frame](../figures/sequences_time.png)", ""]
     return "\n".join(lines)
+
+
+def remesh(seqs: list[str], work: Path, out: Path, frames: str) -> None:
+    """The own- vs gt-pose mesh cut of `seqs` (measured on this commit, which the mesh row names) into their
+    records in `out`, which keep their full runs' figures: the cut costs minutes, a full run hours."""
+    doc = json.loads(out.read_text())
+    records = {r["seq"]: r for r in doc["records"]}
+    for seq in seqs:
+        if seq not in records:
+            raise SystemExit(f"{out}: no record of sequence {seq} to add a mesh to (run the benchmark on it first)")
+        command = f"python eval/bench_sequences.py --seqs {seq} --mesh-only --mesh-frames {frames}"
+        records[seq]["mesh"] = {**mesh_figures(seq, work, frames), "git": git_info(), "command": command}
+        m = records[seq]["mesh"]
+        print(f"{seq} {frames}: C-L1 x{m['c_l1_ratio']:.2f}, F x{m['f_ratio']:.2f}", flush=True)
+        write_json(out, doc)
+    out.with_suffix(".md").write_text(markdown(doc))
+    print(markdown(doc))
 
 
 def main() -> None:
@@ -317,9 +338,13 @@ def main() -> None:
     ap.add_argument("--frames", default=None, help="a cut A:B of every sequence (a quick check, not the benchmark)")
     ap.add_argument("--mesh-frames", default="0:200", help="cut for the own- vs gt-pose mesh ('': none)")
     ap.add_argument("--render", action="store_true", help="print the Markdown report of --out and stop")
+    ap.add_argument("--mesh-only", action="store_true", help="only the mesh cut, into the sequences' records")
     args = ap.parse_args()
     if args.render:
         print(markdown(json.loads(args.out.read_text())))
+        return
+    if args.mesh_only:
+        remesh(args.seqs.split(","), args.work, args.out, args.mesh_frames)
         return
     args.work.mkdir(parents=True, exist_ok=True)
     seqs = args.seqs.split(",")

@@ -279,7 +279,7 @@ def rows_sequences(docs: dict[str, dict]) -> list[tuple[str, str, str, str]]:
             f"(×{m['c_l1_ratio']:.2f}), F-score {m['own']['fscore']:.1f} vs {m['gt']['fscore']:.1f} % "
             f"(×{m['f_ratio']:.2f})"
         )
-        rows.append((what, result, machine, command(r)))
+        rows.append((what, result, machine, f"`{m['command']}`" if "command" in m else command(r)))
     return rows
 
 
