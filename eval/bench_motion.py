@@ -1,7 +1,7 @@
 """Motion robustness: nfslam and KISS-ICP on the same scans, driven through one street corner many ways.
 
     python eval/bench_motion.py [--cells yaw4,every3,...] [--frames N] [--work /tmp/bench_motion]
-                                [--out eval/results/motion.json] [--threads 1]
+                                [--out eval/results/motion.json] [--threads 1] [--mesh-cells yaw6,...]
 
 One simulated scene family (a street grid with one 90° left turn at a junction, 64-beam scans at 10 Hz)
 is driven with different motion: the turn's peak yaw rate (yaw2..yaw8, °/frame), the cruise speed
@@ -24,6 +24,11 @@ to the previous fed frame above 0.25 m or 1°), KISS-ICP's frames over the same 
 (fed frames / (track + map time)), and a verdict: PASS (nfslam ATE <= KISS-ICP's and nothing silently
 lost), FLAGGED (ATE above KISS-ICP's, every bad frame flagged), FAIL (otherwise).
 
+On the `--mesh-cells` (by default the envelope's edges, MESH_CELLS) the fed frames are also mapped by
+`nfslam run --mesh` with nfslam's own poses and with ground-truth poses (`--poses gt`), and both meshes
+scored by `nfslam eval-mesh` against the simulator's mesh without alignment: the pose must be good in
+height and pitch, not only after an SE(3) alignment, for the two maps to agree.
+
 KISS-ICP 1.3.0 deskews a scan to the end of its sweep; where it deskews (scans with per-point times) its
 ATE is taken against the ground truth half a frame later (interpolated), the mid-sweep figure is kept as
 `kiss_ate_mid_sweep_m`. Simulated sequences are cached under `--work` (re-used while their
@@ -39,6 +44,7 @@ import hashlib
 import json
 import os
 import re
+import shutil
 import sys
 import time
 from collections.abc import Callable
@@ -49,6 +55,7 @@ from pathlib import Path
 import numpy as np
 import torch
 import yaml
+from bench_sequences import mesh_pair  # eval/ is on the path, as for provenance
 from provenance import git_info, write_json  # eval/ is on the path: run as a script or by render_report
 from rich.console import Console
 from rich.table import Table
@@ -67,6 +74,8 @@ ROOT = Path(__file__).resolve().parents[1]
 KITTI_TINY = ROOT / ".." / "shared" / "data" / "kitti00_tiny"
 PRESET = "kitti"
 LOST_M, LOST_DEG = 0.25, 1.0  # relative pose error to the previous fed frame that makes a frame "bad"
+# cells whose mesh from nfslam's poses is scored against the mesh from ground-truth poses: the envelope's edges
+MESH_CELLS = ("yaw6", "speed3", "vib03", "grade8", "every3", "turnstart4", "distort_deskew", "curve3")
 FRAMES_AFTER_TURN = 25  # frames driven after the heading has settled on the new street
 FRAME_RATE = 10.0
 BASE = SimConfig(
@@ -506,7 +515,29 @@ def run_cell(cell: Cell, args: argparse.Namespace, sims: dict, base: RunConfig) 
         cfg = sims[cell.source][1]
         keys = ("speed_mps", "turn_speed_mps", "turn_radius_m", "vibration_deg", "grade", "motion_distortion", "frames")
         record["sim"] = {"root": str(sims[cell.source][0]), **{k: getattr(cfg, k) for k in keys}}
-    return {**record, **cell_figures(cell, sequence, frames, config, args.threads)}
+    record = {**record, **cell_figures(cell, sequence, frames, config, args.threads)}
+    if cell.name in args.mesh_cells.split(","):
+        record["mesh"] = cell_mesh(cell, sims, frames, args.work)
+    return record
+
+
+def frames_argument(frames: list[int]) -> str | None:
+    """`frames` as the CLI's `--frames a:b:step`, or None where they are not evenly spaced (the gaps)."""
+    steps = set(np.diff(frames).tolist())
+    return f"{frames[0]}:{frames[-1] + 1}:{steps.pop()}" if len(steps) == 1 else None
+
+
+def cell_mesh(cell: Cell, sims: dict, frames: list[int], work: Path) -> dict:
+    """The cell's frames mapped by `nfslam run --mesh` with nfslam's own poses and with ground-truth poses,
+    both meshes scored by `nfslam eval-mesh` against the simulator's mesh without alignment (as
+    bench_sequences does): a pose that is good in height and pitch, not only after an SE(3) alignment,
+    gives the same map. Only for simulated cells with evenly spaced frames and the preset's deskewing."""
+    cut = frames_argument(frames)
+    if cell.source not in sims or cut is None or cell.hide_times or cell.deskew not in (None, "auto"):
+        return {"skipped": "not a simulated, evenly spaced cut with the preset's deskewing"}
+    out = work / "meshes" / cell.name
+    shutil.rmtree(out, ignore_errors=True)  # a mesh of other code is not re-used
+    return {"frames": cut, **mesh_pair(sims[cell.source][0], out, "--frames", cut)}
 
 
 def header(args: argparse.Namespace, config: RunConfig) -> dict:
@@ -603,6 +634,7 @@ def markdown(doc: dict) -> str:
         elif "skipped" not in r:
             row[5] = f"**{row[5]}**"
         lines.append("| " + " | ".join(row) + " |")
+    lines += mesh_lines(doc.get("cells", []))
     lines += [
         "",
         f"Bad frame: relative pose error to the previous fed frame above {LOST_M} m or {LOST_DEG}°; silently lost: "
@@ -612,6 +644,23 @@ def markdown(doc: dict) -> str:
         "",
     ]
     return "\n".join(lines)
+
+
+def mesh_lines(cells: list[dict]) -> list[str]:
+    """The table of the cells' own- vs gt-pose meshes (none where no cell has one)."""
+    meshed = [c for c in cells if "mesh" in c and "skipped" not in c["mesh"]]
+    if not meshed:
+        return []
+    lines = ["", "Mesh from nfslam's poses against the mesh from ground-truth poses (eval-mesh, no alignment):", "",
+             "| cell | frames | C-L1 own cm | C-L1 gt poses cm | ratio | F own % | F gt poses % | ratio |",
+             "|---|---|---:|---:|---:|---:|---:|---:|"]  # fmt: skip
+    for c in meshed:
+        m = c["mesh"]
+        lines.append(
+            f"| {c['cell']} | {m['frames']} | {100 * m['own']['chamfer_l1']:.1f} | {100 * m['gt']['chamfer_l1']:.1f} | "
+            f"{m['c_l1_ratio']:.2f} | {m['own']['fscore']:.1f} | {m['gt']['fscore']:.1f} | {m['f_ratio']:.2f} |"
+        )
+    return lines
 
 
 def merged(kept: list[dict], ran: list[dict], order: list[str]) -> list[dict]:
@@ -628,6 +677,9 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--work", type=Path, default=Path("/tmp/bench_motion"), help="simulated sequences cache")
     parser.add_argument("--out", type=Path, default=ROOT / "eval" / "results" / "motion.json")
     parser.add_argument("--threads", type=int, default=1, help="torch and KISS-ICP threads")
+    parser.add_argument(
+        "--mesh-cells", default=",".join(MESH_CELLS), help="cells whose own- vs gt-pose meshes are scored ('': none)"
+    )
     parser.add_argument("--render", action="store_true", help="only write the Markdown report of --out")
     parser.add_argument(
         "--update", action="store_true", help="keep the other cells of an existing --out, replacing those run"

@@ -109,9 +109,16 @@ def mesh_figures(seq: str, work: Path, frames: str) -> dict:
     scored by `nfslam eval-mesh` against the simulator's mesh, without alignment. The pose is good in
     height and pitch only when the two agree."""
     root = simulate(seq, work, frames)
-    out = work / f"mesh{seq}-{frames.replace(':', '_')}"
-    common = ["--dataset", "kitti", "--root", root, "--seq", "00", "-c", PRESET, "--output", out, "--mesh"]
-    figures = {"frames": frames}
+    return {"frames": frames, **mesh_pair(root, work / f"mesh{seq}-{frames.replace(':', '_')}")}
+
+
+def mesh_pair(root: Path, out: Path, *run_args: str) -> dict:
+    """`nfslam run --mesh` (with `run_args`, e.g. a `--frames` cut) of the sequence at `root` twice, with
+    nfslam's own poses and with the ground truth's (`--poses gt`), into `out`; each mesh scored by
+    `nfslam eval-mesh` against the simulator's mesh, without alignment; the two and their ratios. Runs
+    with a mesh already in `out` are re-used."""
+    common = ["--dataset", "kitti", "--root", root, "--seq", "00", "-c", PRESET, "--output", out, "--mesh", *run_args]
+    figures = {}
     for source, extra in (("own", []), ("gt", ["--poses", "gt", "--tag", "gt-poses"])):
         run_dir = next(iter(sorted(out.glob("*-nfslam" if source == "own" else "*-gt-poses"))), None)
         if run_dir is None or not (run_dir / "mesh.ply").is_file():
@@ -119,9 +126,7 @@ def mesh_figures(seq: str, work: Path, frames: str) -> dict:
             run_dir = next(iter(sorted(out.glob("*-nfslam" if source == "own" else "*-gt-poses"))))
         subprocess.run(nfslam_cmd("eval-mesh", run_dir), capture_output=True, check=True)
         mesh = read_metrics(run_dir)["mesh"]
-        figures[source] = {
-            k: mesh[k] for k in ("accuracy", "completeness", "chamfer_l1", "precision", "recall", "fscore")
-        }
+        figures[source] = {k: mesh[k] for k in MESH_KEYS}
     own, gt = figures["own"], figures["gt"]
     figures["c_l1_ratio"] = own["chamfer_l1"] / gt["chamfer_l1"]
     figures["f_ratio"] = own["fscore"] / gt["fscore"]

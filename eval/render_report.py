@@ -238,6 +238,14 @@ def rows_motion(docs: dict[str, dict]) -> list[tuple[str, str, str, str]]:
     skipped = len(doc.get("cells", [])) - len(cells)
     if skipped:
         result += f"; {skipped} skipped"
+    meshes = [c["mesh"] for c in cells if "mesh" in c and "skipped" not in c["mesh"]]
+    if meshes:
+        c_l1 = [m["c_l1_ratio"] for m in meshes]
+        f = [m["f_ratio"] for m in meshes]
+        result += (
+            f"; on {len(meshes)} of them the mesh from nfslam's poses scores C-L1 ×{min(c_l1):.2f}–{max(c_l1):.2f} "
+            f"and F ×{min(f):.2f}–{max(f):.2f} of the mesh from ground-truth poses"
+        )
     what = "motion robustness: yaw rate, speed, vibration, grade, skipped scans, gaps, motion distortion"
     return [(what, result, machine_of(doc), f"`{benchmark_command(doc)}`")]
 
