@@ -35,6 +35,12 @@ def motion_cell(name: str, verdict: str, nf: float, kiss: float) -> dict:
     }  # fmt: skip
 
 
+MOTION_MESH = {
+    "frames": "0:25:1", "own": {"chamfer_l1": 0.0912, "fscore": 61.23}, "gt": {"chamfer_l1": 0.0876, "fscore": 62.5},
+    "c_l1_ratio": 1.0411, "f_ratio": 0.9797,
+}  # fmt: skip
+
+
 def write_results(folder: Path) -> None:
     folder.mkdir(parents=True)
     runs = [{"frames": 25, "fps": f, "wall_fps": f - 0.1, "ate_m": 0.0123, "flagged": 0} for f in (2.5, 2.25, 2.75)]
@@ -53,7 +59,7 @@ def write_results(folder: Path) -> None:
         "machine": machine(threads=1), "command": "python eval/bench_motion.py --cells yaw2 --update",
         "preset": "kitti", "wall_s": 60.0,
         "cells": [
-            motion_cell("yaw2", "PASS", 0.01, 0.05), motion_cell("speed2", "FAIL", 0.7, 1.2),
+            {**motion_cell("yaw2", "PASS", 0.01, 0.05), "mesh": MOTION_MESH}, motion_cell("speed2", "FAIL", 0.7, 1.2),
             motion_cell("vib03", "FLAGGED", 0.3, 0.2), motion_cell("kitti1", "PASS", 0.0123, 0.0314),
             {"cell": "kitti3", "skipped": "no data"},
         ],
@@ -71,6 +77,7 @@ def write_results(folder: Path) -> None:
             "own": {"chamfer_l1": 0.0456, "fscore": 87.65},
             "gt": {"chamfer_l1": 0.0400, "fscore": 90.12},
             "c_l1_ratio": 1.14, "f_ratio": 0.9726,
+            "command": "python eval/bench_sequences.py --seqs 07 --mesh-only --mesh-frames 0:200",
         },
     }  # fmt: skip
     sequences = {
@@ -201,14 +208,24 @@ def test_render_puts_the_results_numbers_in_the_headline_table(tmp_path):
     assert "`python eval/bench_fps.py --rounds 3`" in kitti and "`python eval/bench_motion.py --cells kitti1`" in kitti
     assert "2 of 4 cells pass" in motion and "flagged: vib03" in motion and "fail: speed2" in motion
     assert "1 skipped" in motion and "`python eval/bench_motion.py` |" in motion  # --cells/--update dropped
+    assert "on 1 of them the mesh from nfslam's poses scores C-L1 ×1.04–1.04 and F ×0.98–0.98" in motion
     assert "1101 frames, 694 m" in seq
     assert "nfslam 0.079 m, KISS-ICP 0.543 m, ICP 1.234 m" in seq
     assert "1.75 fps, 2 flagged, peak RSS 1.50 GiB, map 321 MiB (46.3 MiB per 100 m)" in seq
     assert "`python eval/bench_sequences.py --seqs 07`" in seq
     assert "frames 0:200" in mesh and "C-L1 4.6 vs 4.0 cm (×1.14)" in mesh and "F-score 87.7 vs 90.1 % (×0.97)" in mesh
+    assert "`python eval/bench_sequences.py --seqs 07 --mesh-only --mesh-frames 0:200`" in mesh
     # the report: the same table, and one section per results file with its provenance
     assert "\n".join(["| benchmark | figures | measured on | command |", "|---|---|---|---|", *rows]) in report
-    for text in ("eval/results/fps.json", "abc123", "def456", "0123abcd", "## Motion robustness", "| 0:200 |"):
+    for text in (
+        "eval/results/fps.json",
+        "abc123",
+        "def456",
+        "0123abcd",
+        "## Motion robustness",
+        "| 0:200 |",
+        "| yaw2 | 0:25:1 | 9.1 | 8.8 | 1.04 | 61.2 | 62.5 | 0.98 |",
+    ):
         assert text in report
     assert "/tmp" not in report and str(tmp_path) not in report
     assert render_report.render(tmp_path / "results", README) == (readme, report)  # deterministic
