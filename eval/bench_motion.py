@@ -24,7 +24,8 @@ to the previous fed frame above 0.25 m or 1°), KISS-ICP's frames over the same 
 (fed frames / (track + map time)), and a verdict: PASS (nfslam ATE <= KISS-ICP's and nothing silently
 lost), FLAGGED (ATE above KISS-ICP's, every bad frame flagged), FAIL (otherwise).
 
-On the `--mesh-cells` (by default the envelope's edges, MESH_CELLS) the fed frames are also mapped by
+On the `--mesh-cells` (by default the envelope's edges, MESH_CELLS: 6° per frame, 3 m per frame, 0.3°
+vibration, 8 % grade, every 3rd scan, a start inside a 4° per frame turn) the fed frames are also mapped by
 `nfslam run --mesh` with nfslam's own poses and with ground-truth poses (`--poses gt`), and both meshes
 scored by `nfslam eval-mesh` against the simulator's mesh without alignment: the pose must be good in
 height and pitch, not only after an SE(3) alignment, for the two maps to agree.
@@ -75,7 +76,9 @@ KITTI_TINY = ROOT / ".." / "shared" / "data" / "kitti00_tiny"
 PRESET = "kitti"
 LOST_M, LOST_DEG = 0.25, 1.0  # relative pose error to the previous fed frame that makes a frame "bad"
 # cells whose mesh from nfslam's poses is scored against the mesh from ground-truth poses: the envelope's edges
-MESH_CELLS = ("yaw6", "speed3", "vib03", "grade8", "every3", "turnstart4", "distort_deskew", "curve3")
+# (the gaps' frames are not evenly spaced, which `--frames` needs); each costs about 7 minutes, most of it
+# eval-mesh's sampling of the scene's ground truth
+MESH_CELLS = ("yaw6", "speed3", "vib03", "grade8", "every3", "turnstart4")
 FRAMES_AFTER_TURN = 25  # frames driven after the heading has settled on the new street
 FRAME_RATE = 10.0
 BASE = SimConfig(
