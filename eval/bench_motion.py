@@ -56,7 +56,7 @@ from pathlib import Path
 import numpy as np
 import torch
 import yaml
-from bench_sequences import mesh_pair  # eval/ is on the path, as for provenance
+from bench_sequences import mesh_cells, mesh_pair  # eval/ is on the path, as for provenance
 from provenance import git_info, write_json  # eval/ is on the path: run as a script or by render_report
 from rich.console import Console
 from rich.table import Table
@@ -657,12 +657,7 @@ def mesh_lines(cells: list[dict]) -> list[str]:
     lines = ["", "Mesh from nfslam's poses against the mesh from ground-truth poses (eval-mesh, no alignment):", "",
              "| cell | frames | C-L1 own cm | C-L1 gt poses cm | ratio | F own % | F gt poses % | ratio |",
              "|---|---|---:|---:|---:|---:|---:|---:|"]  # fmt: skip
-    for c in meshed:
-        m = c["mesh"]
-        lines.append(
-            f"| {c['cell']} | {m['frames']} | {100 * m['own']['chamfer_l1']:.1f} | {100 * m['gt']['chamfer_l1']:.1f} | "
-            f"{m['c_l1_ratio']:.2f} | {m['own']['fscore']:.1f} | {m['gt']['fscore']:.1f} | {m['f_ratio']:.2f} |"
-        )
+    lines += [f"| {c['cell']} | {c['mesh']['frames']} | {mesh_cells(c['mesh'])} |" for c in meshed]
     return lines
 
 

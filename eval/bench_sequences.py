@@ -308,14 +308,19 @@ def markdown(doc: dict) -> str:
     for r in doc.get("records", []):
         if "mesh" in r:
             m = r["mesh"]
-            lines.append(
-                f"| {r['seq']} | {m['frames']} | {100 * m['own']['chamfer_l1']:.1f} | "
-                f"{100 * m['gt']['chamfer_l1']:.1f} | "
-                f"{m['c_l1_ratio']:.2f} | {m['own']['fscore']:.1f} | {m['gt']['fscore']:.1f} | {m['f_ratio']:.2f} | "
-                f"`{m.get('git', r.get('git', {})).get('commit', '?')[:7]}` |"
-            )
+            commit = m.get("git", r.get("git", {})).get("commit", "?")[:7]
+            lines.append(f"| {r['seq']} | {m['frames']} | {mesh_cells(m)} | `{commit}` |")
     lines += ["", "![map memory](../figures/sequences_memory.png) ![time per frame](../figures/sequences_time.png)", ""]
     return "\n".join(lines)
+
+
+def mesh_cells(m: dict) -> str:
+    """A `mesh_pair` result as table cells: C-L1 own, C-L1 gt poses (cm), ratio, F own, F gt poses (%), ratio."""
+    own, gt = m["own"], m["gt"]
+    return (
+        f"{100 * own['chamfer_l1']:.1f} | {100 * gt['chamfer_l1']:.1f} | {m['c_l1_ratio']:.2f} | "
+        f"{own['fscore']:.1f} | {gt['fscore']:.1f} | {m['f_ratio']:.2f}"
+    )
 
 
 def remesh(seqs: list[str], work: Path, out: Path, frames: str) -> None:

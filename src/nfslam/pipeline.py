@@ -26,7 +26,7 @@ from nfslam.field import NeuralField
 from nfslam.frameloop import FrameRecord
 from nfslam.geometry.crop import range_mask
 from nfslam.geometry.deskew import deskew, sweep_motion
-from nfslam.geometry.transforms import so3_log
+from nfslam.geometry.transforms import motion_size
 from nfslam.loops import LoopCloser
 from nfslam.mapping import Mapper, MapStats
 from nfslam.runconfig import FieldOptions, RunConfig
@@ -204,9 +204,8 @@ class Pipeline:
     def motion_differs(self, used: np.ndarray, found: np.ndarray) -> bool:
         """Whether two sweep motions differ by more than `preprocess.retrack_tolerance` (m, degrees)."""
         metres, degrees = self.config.preprocess.retrack_tolerance
-        delta = np.linalg.inv(used) @ found
-        angle = float(np.degrees(so3_log(torch.as_tensor(delta[:3, :3])).norm().item()))
-        return bool(np.linalg.norm(delta[:3, 3]) > metres or angle > degrees)
+        moved, angle = motion_size(used, found)
+        return bool(moved > metres or np.degrees(angle) > degrees)
 
     def map(self, points: np.ndarray, pose: np.ndarray, labels: np.ndarray | None = None) -> MapStats:
         """Train the field on the scan at its pose (and, with semantics on, on its training classes)."""

@@ -6,6 +6,7 @@ a pose by a small twist and needs gradients through the update.
 
 from __future__ import annotations
 
+import numpy as np
 import torch
 
 
@@ -73,6 +74,14 @@ def so3_log(R: torch.Tensor) -> torch.Tensor:
     if float(theta) < 1e-6:
         return v / 2
     return v * (theta / (2 * torch.sin(theta)))
+
+
+def motion_size(a: torch.Tensor | np.ndarray, b: torch.Tensor | np.ndarray) -> tuple[float, float]:
+    """(metres, radians) of the relative motion a⁻¹ · b between two (4, 4) poses: how far apart they are."""
+    delta = (
+        torch.linalg.inv(torch.as_tensor(a, dtype=torch.float64).cpu()) @ torch.as_tensor(b, dtype=torch.float64).cpu()
+    )
+    return float(delta[:3, 3].norm()), float(so3_log(delta[:3, :3]).norm())
 
 
 def se3_log(T: torch.Tensor) -> torch.Tensor:

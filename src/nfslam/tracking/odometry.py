@@ -15,7 +15,7 @@ import numpy as np
 import torch
 
 from nfslam.geometry.deskew import sweep_motion
-from nfslam.geometry.transforms import se3_exp, se3_log, so3_log
+from nfslam.geometry.transforms import motion_size, se3_exp, se3_log
 from nfslam.geometry.voxel import voxel_downsample
 from nfslam.stageclock import StageClock
 from nfslam.tracking.options import TrackingOptions
@@ -180,10 +180,9 @@ class FieldOdometry:
     def _apart(self, a: torch.Tensor, b: torch.Tensor) -> bool:
         """Whether poses `a` and `b` differ by more than the pose search's finest steps (`search_min_steps`,
         its resolution: closer than that, they are one minimum)."""
-        delta = torch.linalg.inv(b.to(torch.float64)) @ a.to(torch.float64)
         steps = _metres_and_radians(self.options.search_min_steps)
-        angle = float(so3_log(delta[:3, :3].cpu()).norm())
-        return float(delta[:3, 3].norm()) > min(steps[:2]) or angle > min(steps[2:])
+        moved, angle = motion_size(b, a)
+        return moved > min(steps[:2]) or angle > min(steps[2:])
 
     def _worse(self, fit: float, reference: float | None, ratio: float) -> bool:
         """`fit` is worse than the reference by the factor `ratio` and by the margin `fit_margin`."""

@@ -60,14 +60,14 @@ class TrackingOptions:
     young_frames: int = 6
     # flag the pose ("poor-fit") when even the best pose found fits worse than that median × this
     lost_ratio: float = 1.6
+    # ... and by at least this much (a fit cost is a mean in [0, 1]; a scan at its true pose in a mature
+    # street map costs 0.25-0.45): ratios of near-zero costs say nothing
+    fit_margin: float = 0.05
     # after a frame that fell back to the prediction or was moved by the search and still flagged, the frames
     # that follow are flagged too ("recovering") until one fits within the median × this: their prediction
     # comes from a pose nothing vouches for, so the fit is the only evidence left (deskew off at 6° per
     # frame: a frame 0.28 m off after a lost one fitted 1.55× worse)
     recover_ratio: float = 1.2
-    # ... and by at least this much (a fit cost is a mean in [0, 1]; a scan at its true pose in a mature
-    # street map costs 0.25-0.45): ratios of near-zero costs say nothing
-    fit_margin: float = 0.05
     # hypotheses: the last frame's motion repeated this many times (0: stopped; 3-6: dropped scans) ...
     search_scales: list[float] = field(default_factory=lambda: [0.0, 0.5, 1.0, 1.5, 2.0, 3.0, 4.0, 6.0])
     # ... or, with no motion known yet, these forward moves (m; 3 m per frame is 108 km/h at 10 Hz), 0.25 m
