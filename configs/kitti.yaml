@@ -19,11 +19,6 @@ mapping:
   # tilts the first steps by 0.1 deg in pitch, which stays in the whole trajectory (5x costs ~1 s once).
   first_frame_iters: 150
   max_samples: 49152        # samples per frame at most: fewer cost accuracy, more cost time
-  # Gaussian spread (m) of the samples about each hit. Mapped with ground-truth poses on simulated
-  # streets, 0.1 put the field's zero level 8 mm below the road within 15 m and 19 mm below it 15-30 m
-  # ahead, where the road is seen at grazing angles; the tracker followed it down and nose-down (4 cm of
-  # height in 40 frames at 0.3 deg of vibration). 0.05: under 1 mm on both.
-  surface_std: 0.05
   # Free-space and behind samples over the same range on both sides of the hit: where one side's band
   # holds more samples near the surface, the fit pulls the surface that way (a few cm off the points).
   free_range: [0.1, 1.0]    # m before the hit
@@ -50,5 +45,6 @@ tracking:
   voxel_size: 0.6           # m; scan down-sampling before tracking
   max_points: 3000          # points per scan: more are slower and no more accurate, fewer less robust
   # Central differences over 0.1 m for the field's gradient: over 0.2 m the Jacobian's smoothed slope
-  # left the Gauss-Newton optimum pitched +0.02 deg on simulated vibration and grades (0.05: -0.02 deg).
+  # left the Gauss-Newton optimum pitched +0.02 deg on simulated vibrating and climbing drives, which
+  # sank the trajectory 4 cm in 40 frames (0.1: +0.001-0.004 deg; 0.05: -0.02 deg).
   gradient_step: 0.1

@@ -318,13 +318,15 @@ def rows_mapping_table(docs: dict[str, dict]) -> list[tuple[str, str, str, str]]
     doc = docs.get("mapping_table")
     if doc is None:
         return []
-    data = doc.get("dataset", {})
-    sim = data.get("simulated") or {}
-    where = f"simulated `{sim['preset']}` preset" if sim.get("preset") else f"`{data.get('root', '?')}`"
-    frames = doc.get("frames") or "all"
-    what = f"mapping table (`compare --mapping`, the paper's Table II) on the {where}, frames {frames}"
-    parts = [f"{r['method']} {r['cl1_cm']:.1f} cm / {r['fscore_percent']:.1f} %" for r in doc["rows"] if r["cl1_cm"]]
-    return [(what, "C-L1 / F-score: " + ", ".join(parts), machine_of(doc), f"`{doc.get('command', '')}`")]
+    from bench_mapping_table import table_title, tables_of  # the section's own titles, old files included
+
+    rows = []
+    for t in tables_of(doc):
+        what = f"mapping table (`compare --mapping`, the paper's Table II) on {table_title(t)}"
+        parts = [f"{r['method']} {r['cl1_cm']:.1f} cm / {r['fscore_percent']:.1f} %" for r in t["rows"] if r["cl1_cm"]]
+        result = "C-L1 / F-score: " + ", ".join(parts)
+        rows.append((what, result, machine_of(doc), f"`{t.get('command', doc.get('command', ''))}`"))
+    return rows
 
 
 def rows_profile(docs: dict[str, dict]) -> list[tuple[str, str, str, str]]:

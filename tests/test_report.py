@@ -147,13 +147,19 @@ def write_more_results(folder: Path) -> None:
         points=2_000_000, recall=85.04, mean_distance_cm=4.4,
         rows=[{"group": "road", "points": 1_000_000, "recall": 95.5, "share_of_misses": 12.5}],
     )  # fmt: skip
-    mapping_table = provenance(
-        "mapping_table", dataset={"root": "sim_tiny", "simulated": {"preset": "tiny", "seed": 0}}, frames=None,
-        rows=[{"method": "nfslam", "acc_cm": 3.5, "comp_cm": 9.26, "cl1_cm": 6.38, "cl2_cm": 10.49,
-               "fscore_percent": 80.54, "time_s": 211.0, "memory_mib": 219.3},
-              {"method": "TSDF (GT)", "acc_cm": None, "comp_cm": None, "cl1_cm": None, "cl2_cm": None,
-               "fscore_percent": None, "time_s": 44.6, "memory_mib": 62.7}],
-    )  # fmt: skip
+    town_rows = [{"method": "nfslam", "acc_cm": 3.5, "comp_cm": 9.26, "cl1_cm": 6.38, "cl2_cm": 10.49,
+                  "fscore_percent": 80.54, "time_s": 211.0, "memory_mib": 219.3},
+                 {"method": "TSDF (GT)", "acc_cm": None, "comp_cm": None, "cl1_cm": None, "cl2_cm": None,
+                  "fscore_percent": None, "time_s": 44.6, "memory_mib": 62.7}]  # fmt: skip
+    kitti_rows = [{"method": "nfslam (GT)", "acc_cm": 4.5, "comp_cm": 7.0, "cl1_cm": 5.75, "cl2_cm": 8.0,
+                   "fscore_percent": 70.25, "time_s": 12.0, "memory_mib": 60.0}]  # fmt: skip
+    mapping_table = provenance("mapping_table", tables=[
+        {"name": "town", "dataset": TOWN, "frames": "0:200", "reference": "the simulated mesh", "rows": town_rows,
+         "compare_command": "nfslam compare --mapping --root town", "git": {"commit": "town-commit"},
+         "date": "2030-01-05T00:00:00+00:00", "command": "python eval/bench_mapping_table.py --tables town"},
+        {"name": "kitti-tiny", "dataset": {"root": "kitti00_tiny"}, "frames": None, "reference": "the 25 scans",
+         "rows": kitti_rows, "compare_command": "nfslam compare --mapping --root kitti00_tiny"},
+    ])  # fmt: skip
     profile = provenance(
         "profile", preset="kitti", sequences={"kitti-tiny": {
             "data": {"root": "kitti00_tiny"}, "frames": 25, "checkpoint_ms": 0.0, "record_ms": 4.0, "startup_s": 4.5,
@@ -282,7 +288,11 @@ def test_every_benchmark_script_renders_its_results_file(tmp_path):
         "exact recall@0.1 m 85.0 %", "| road | 1,000,000 | 95.5 | 12.5 |", "run: `run-x`, frames 0:564",
         "| nfslam | 3.50 | 9.26 | 6.38 | 10.49 | 80.54 | 211.0 | 219.3 |",
         "| TSDF (GT) | – | – | – | – | – | 44.6 | 62.7 |",
-        "on the simulated `tiny` preset, frames all | C-L1 / F-score: nfslam 6.4 cm / 80.5 % |",  # headline row
+        "on the simulated `town` preset, frames 0:200 | C-L1 / F-score: nfslam 6.4 cm / 80.5 % |",  # headline rows
+        "on `kitti00_tiny`, frames all | C-L1 / F-score: nfslam (GT) 5.8 cm / 70.2 % |",
+        "| nfslam (GT) | 4.50 | 7.00 | 5.75 | 8.00 | 70.25 | 12.0 | 60.0 |", "reference: the 25 scans",
+        "measured at commit `town-commit`, 2030-01-05T00:00:00+00:00, by "
+        "`python eval/bench_mapping_table.py --tables town`",
         "| 05 | 2761 | nfslam | 0.383 | 0.301 | 118 | 118 | 117 | 0 | 16.5 | 1100 | 49 |",
         "| scans | 0-200 | 200-400 |", "| finest voxels (end of the part) | 0.40 M | 0.80 M |",
         "| one sorted array | 20.0 | 40.0 |",
