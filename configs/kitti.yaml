@@ -44,7 +44,3 @@ tracking:
   converged_gain: 0.015
   voxel_size: 0.6           # m; scan down-sampling before tracking
   max_points: 3000          # points per scan: more are slower and no more accurate, fewer less robust
-  # Central differences over 0.1 m for the field's gradient: over 0.2 m the Jacobian's smoothed slope
-  # left the Gauss-Newton optimum pitched +0.02 deg on simulated vibrating and climbing drives, which
-  # sank the trajectory 4 cm in 40 frames (0.1: +0.001-0.004 deg; 0.05: -0.02 deg).
-  gradient_step: 0.1
