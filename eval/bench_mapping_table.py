@@ -24,6 +24,7 @@ import sys
 import time
 from pathlib import Path
 
+from bench_profile import KITTI_TINY, simulated  # the profile's sequences, made the same way
 from provenance import ROOT, dataset, dataset_text, header, markdown_table, section, write_json
 from rich.console import Console
 
@@ -31,7 +32,6 @@ COLUMNS = ("method", "Acc [cm]", "Comp [cm]", "C-L1 [cm]", "C-L2 [cm]", "F [%]",
 KEYS = ("acc_cm", "comp_cm", "cl1_cm", "cl2_cm", "fscore_percent", "time_s", "memory_mib")
 
 
-KITTI_TINY = ROOT / ".." / "shared" / "data" / "kitti00_tiny"
 TABLES = ("town", "kitti-tiny", "tiny")
 
 
@@ -84,15 +84,6 @@ def markdown(doc: dict) -> str:
         body += [f"- runs: `{t['compare_command']}`" if t.get("compare_command") else "", ""]
         body += [*markdown_table(COLUMNS, [cells(r) for r in t["rows"]]), ""]
     return section("Mapping table", about, doc, [], body)
-
-
-def simulated(work: Path, name: str, args: list[str]) -> Path:
-    """A sequence `nfslam simulate` writes into `work/name` (once: a finished one is reused)."""
-    root = work / name
-    if not (root / "simulation_cost.yaml").is_file():
-        nfslam = str(Path(sys.executable).with_name("nfslam"))
-        subprocess.run([nfslam, "simulate", str(root), *args, "--force"], check=True, stdout=subprocess.DEVNULL)
-    return root
 
 
 def scans_reference(root: Path, out: Path, voxel: float = 0.05) -> Path:
