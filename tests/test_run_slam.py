@@ -71,3 +71,15 @@ def test_run_cli_slam_and_bad_resume(sim_tiny: Path, tmp_path: Path) -> None:
     assert again.returncode == 2 and "already holds a run" in again.stderr
     resume = run_cli("run", "--root", sim_tiny, "--frames", "0:4", "-c", config, "-o", out, "--resume")
     assert resume.returncode == 2 and "checkpoint" in resume.stderr  # a finished run has none
+
+
+def test_simulated_streets_run_the_street_preset_by_default(sim_tiny: Path, kitti_tiny: Path) -> None:
+    """A simulated sequence is a street seen by KITTI's sensor, in KITTI's layout: without `--config` it
+    gets the preset the tracking benchmarks cover (`kitti`), as real KITTI does, not the 0.1 m `synthetic`,
+    whose coarse level lost the simulated town's height."""
+    from nfslam.runner import default_preset
+
+    simulated = open_sequence("kitti", sim_tiny, "00")
+    real = open_sequence("kitti", kitti_tiny, "00")
+    assert simulated.options["simulated"] and not real.options["simulated"]
+    assert default_preset(simulated) == default_preset(real) == "kitti"

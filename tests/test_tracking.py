@@ -126,6 +126,35 @@ def test_degenerate_geometry_is_flagged() -> None:
     assert abs(yaw - math.atan2(float(start[1, 0]), float(start[0, 0]))) < 1e-3
 
 
+def test_coarse_levels_off_the_pose_do_not_throw_a_good_prediction_away() -> None:
+    """A field whose coarse levels have their minimum 25 cm below the true one (as the coarse voxels of a
+    trained field can, where the finer levels correct them) and a prediction at the true pose: the coarse
+    stages pull the scan down, out of the last stage's 0.1 m kernel, and the schedule ends off the pose
+    (here flagged and the frame lost; on the simulated town, 16 cm low and not always flagged). The tracker
+    must notice that it fits worse than the prediction and keep the last stage's result from there: the
+    returned pose never fits the map worse than the start did."""
+    drop = torch.tensor([0.0, 0.0, 0.25])
+
+    class BiasedCoarseRoom(RoomField):
+        def sdf(self, points, levels=None):
+            shift = drop.to(points) if levels is not None and levels < self.num_levels else 0.0
+            return super().sdf(points + shift, levels)
+
+    true = se3_exp(torch.tensor([1.0, -0.5, 1.5, 0.0, 0.0, 0.3], dtype=torch.float64))
+    scan = room_scan(true)
+    options = TrackingOptions(schedule=[2, 2, 12], kernel_scale=0.1, kernel_scale_coarse=0.4)
+    tracker = Tracker(BiasedCoarseRoom(), options)
+    coarse_only = Tracker(BiasedCoarseRoom(), TrackingOptions(schedule=[2, 2], kernel_scale_coarse=0.4))
+    pulled = coarse_only.track(scan, true)
+    assert pose_error(pulled.pose, true)[0] > 0.15  # the coarse stages alone leave the pose
+    result = tracker.track(scan, true)
+    assert result.flags == ""
+    t_err, r_err = pose_error(result.pose, true)
+    assert t_err < 0.01 and r_err < 0.05, (t_err, r_err)
+    start_fit = float(tracker.fit_costs(scan, true[None])[0])
+    assert result.fit <= start_fit + 1e-9
+
+
 @pytest.fixture(scope="module")
 def trained_field(sim_tiny: Path):
     """The `kitti` preset's field (the default for KITTI streets) after mapping the simulated tiny

@@ -153,8 +153,13 @@ def run_slam(
 
 
 def default_preset(sequence: Sequence) -> str:
-    """The preset a dataset runs with unless told otherwise: street scale for KITTI, finer for the rest."""
-    if sequence.dataset == "kitti" and not sequence.options.get("simulated"):
+    """The preset a dataset runs with unless told otherwise: street scale for KITTI and for the simulator's
+    sequences (streets seen by the same 64-beam sensor, in KITTI's layout), finer for the rest.
+
+    Why `kitti` for simulated streets too: it is the preset the tracking benchmarks cover. On the simulated
+    town, `synthetic` (0.1 m) lost its height by 16-25 cm at frames where its coarse 0.4 m level pulled the
+    scan down (ATE 0.50 m over 564 scans, 23 frames flagged), where `kitti` held (0 flagged)."""
+    if sequence.dataset == "kitti":
         return "kitti"
     if sequence.dataset == "maicity":
         return "maicity"

@@ -68,7 +68,7 @@ ConfigOpt = Annotated[
         "-c",
         help="nfslam preset, shipped with the package (configs/): kitti, maicity, synthetic, synthetic-map, tiny, "
         "paper, fast; or a YAML file (`base: PRESET` extends one). "
-        "Default: kitti for KITTI, maicity for MaiCity, synthetic otherwise.",
+        "Default: kitti for KITTI (simulated sequences too), maicity for MaiCity, synthetic otherwise.",
     ),
 ]
 MarkdownOpt = Annotated[bool, typer.Option("--markdown", help="Print the table as Markdown instead.")]

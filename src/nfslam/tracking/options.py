@@ -39,6 +39,11 @@ class TrackingOptions:
     converged_step: float = 1e-4  # stop a level early when the step is below this (m / rad)
     converged_gain: float = 0.003  # gn: ... or when a step lowers the robust cost by less than this fraction
     max_refusals: int = 3  # gn: ... or when this many steps in a row raised the cost (damping grows each time)
+    # gn: where the coarse-to-fine result fits the map worse than the start by this factor, the last stage
+    # alone is run again from the start and the better fit kept (the coarse levels' minimum can lie off the
+    # pose: 11-62 % worse on the town's height jumps). Below it, a difference is noise (< 1 % in a young
+    # map, where retracking from the prediction only swapped one pose for an equally good one)
+    retrack_ratio: float = 1.05
     # failure checks: fall back to the prediction (and flag the frame) when any trips
     min_valid_ratio: float = 0.2  # fraction of points inside the allocated field
     max_correction: float = 2.0  # m; a correction larger than this from the prediction is a divergence

@@ -140,6 +140,9 @@ class Tracker:
             return TrackResult(initial, 0, start_valid, start_residual, start_residual, "few-valid", fit)
         if o.optimizer == "gn":
             pose, iterations, flags, at_end = self.gauss_newton(points, initial, first)
+            pose, iterations, flags, at_end = self._fine_from_start(
+                points, initial, at_start, (pose, iterations, flags, at_end)
+            )
         else:
             pose, iterations, flags = self._gradient_descent(points, initial)
             at_end = None
@@ -159,6 +162,27 @@ class Tracker:
             return TrackResult(initial, iterations, valid, residual, start_residual, flags, self._fit_of(at_start))
         # a degenerate scan keeps the start pose only along the directions it does not constrain
         return TrackResult(pose, iterations, valid, residual, start_residual, flags, self._fit_of(at_end))
+
+    def _fine_from_start(self, points: torch.Tensor, initial: torch.Tensor, at_start: tuple, coarse: tuple) -> tuple:
+        """The schedule's result `coarse` = (pose, iterations, flag, evaluation at the pose), or, where that
+        pose fits the map clearly worse than the start did (`retrack_ratio`), the last stage alone from the
+        start, whichever fits best.
+
+        Why: the coarse levels' own minimum can lie off the pose (on the simulated town, `synthetic`
+        preset, the coarsest 0.4 m level pulled a scan 16-25 cm down from a prediction 5 cm off, and the
+        last stage, whose 0.1 m kernel treats ground residuals of 16 cm as outliers, could not bring it
+        back: the run lost its height there). The last stage's cost is the fit cost itself, so it only goes
+        downhill from the start: the returned pose never fits clearly worse than the prediction. A good frame
+        pays one comparison; a retried one the last stage's iterations."""
+        pose, iterations, flags, at_end = coarse
+        if len(self.schedule) < 2 or at_end is None or flags not in ("", DEGENERATE):
+            return coarse
+        if self._fit_of(at_end) <= self._fit_of(at_start) * self.options.retrack_ratio:
+            return coarse
+        retry = self.gauss_newton(points, initial, at_start, first_stage=len(self.schedule) - 1)
+        if retry[2] not in ("", DEGENERATE) or retry[3] is None or self._fit_of(retry[3]) >= self._fit_of(at_end):
+            return pose, iterations + retry[1], flags, at_end
+        return retry[0], iterations + retry[1], retry[2], retry[3]
 
     def _fit_of(self, evaluated: tuple) -> float:
         """`fit_costs` of an evaluation (q, sdf, valid) with all levels, at the final kernel scale."""
@@ -220,7 +244,7 @@ class Tracker:
         return self._bounded_cost(sdf, valid, k).reshape(poses.shape[0], -1).mean(dim=1)
 
     def gauss_newton(
-        self, points: torch.Tensor, pose: torch.Tensor, first: tuple | None = None
+        self, points: torch.Tensor, pose: torch.Tensor, first: tuple | None = None, first_stage: int = 0
     ) -> tuple[torch.Tensor, int, str, tuple | None]:
         """Levenberg–Marquardt: a step that raises the robust cost is refused and the damping raised;
         steps are clamped to a trust region so that one bad linearisation cannot throw the pose off the map.
@@ -229,18 +253,21 @@ class Tracker:
         linearisation (the pose did not move) and only re-solves with more damping, and `max_refusals`
         refusals in a row end the stage; an accepted step's residuals are the next linearisation's. An
         accepted step costs seven evaluations per point (the residual and six for the gradient), a refused
-        one a single evaluation; `first` is the evaluation (q, sdf, valid) at `pose` with the first stage's
-        levels where the caller made it. Returns the pose, the iterations, the flag, and the evaluation at
-        the returned pose with all levels where the last stage had them (None if not). (Keeping the gradient
+        one a single evaluation; `first` is the evaluation (q, sdf, valid) at `pose` with the levels of
+        stage `first_stage` (where the run begins; earlier stages are skipped) where the caller made it.
+        Returns the pose, the iterations, the flag, and the evaluation at the returned pose with all levels
+        where the last stage had them (None if not). (Keeping the gradient
         over several accepted steps, in the world frame, until the points had moved 5 cm saved a third of the
         tracking time but doubled the ATE on KITTI 00 0–24 and quadrupled it on the simulated tiny
         sequence: the gradient is re-taken at every step.)"""
         o = self.options
         iterations, degenerate = 0, False
         for stage, (levels, n) in enumerate(self.schedule):
+            if stage < first_stage:
+                continue
             lam = o.damping
             scale = self.stage_scale(stage)
-            if stage == 0 and first is not None:
+            if stage == first_stage and first is not None:
                 cost, centre = float(self._bounded_cost(first[1], first[2], scale).mean()), first
             else:
                 cost, centre = self._robust_cost(points, pose, levels, scale)
