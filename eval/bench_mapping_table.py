@@ -60,11 +60,21 @@ def tables_of(doc: dict) -> list[dict]:
 
 
 def table_title(table: dict) -> str:
-    """'the simulated `town` preset, frames 0:200' or '`kitti00_tiny`, frames all'."""
+    """'the simulated `town` preset, frames 0:200, nfslam's `kitti` preset' or '`kitti00_tiny`, frames all'
+    (the nfslam preset where the file records it)."""
     data = table.get("dataset", {})
     sim = data.get("simulated") or {}
     where = f"the simulated `{sim['preset']}` preset" if sim.get("preset") else f"`{data.get('root', '?')}`"
-    return f"{where}, frames {table.get('frames') or 'all'}"
+    preset = f", nfslam's `{table['preset']}` preset" if table.get("preset") else ""
+    return f"{where}, frames {table.get('frames') or 'all'}{preset}"
+
+
+def nfslam_preset(root: Path) -> str:
+    """The preset `compare` runs nfslam with on the KITTI-layout sequence at `root` (no `--config` given)."""
+    from nfslam.datasets import open_sequence
+    from nfslam.runner import default_preset
+
+    return default_preset(open_sequence("kitti", root, "00"))
 
 
 def markdown(doc: dict) -> str:
@@ -149,6 +159,7 @@ def main(argv: list[str] | None = None) -> None:
         t0 = time.perf_counter()
         rows, ran = compare_mapping(root, args.work / f"results-{name}", frames, extra)
         table = {"name": name, "dataset": dataset(root), "frames": frames, "reference": reference,
+                 "preset": nfslam_preset(root),
                  "compare_command": ran, "rows": rows, "wall_s": time.perf_counter() - t0,
                  "git": doc["git"], "date": doc["date"], "command": doc["command"]}  # fmt: skip
         measured.append(table)
