@@ -177,12 +177,15 @@ class Tracker:
         pose, iterations, flags, at_end = coarse
         if len(self.schedule) < 2 or at_end is None or flags not in ("", DEGENERATE):
             return coarse
-        if self._fit_of(at_end) <= self._fit_of(at_start) * self.options.retrack_ratio:
+        end_fit = self._fit_of(at_end)
+        if end_fit <= self._fit_of(at_start) * self.options.retrack_ratio:
             return coarse
-        retry = self.gauss_newton(points, initial, at_start, first_stage=len(self.schedule) - 1)
-        if retry[2] not in ("", DEGENERATE) or retry[3] is None or self._fit_of(retry[3]) >= self._fit_of(at_end):
-            return pose, iterations + retry[1], flags, at_end
-        return retry[0], iterations + retry[1], retry[2], retry[3]
+        r_pose, r_iterations, r_flags, r_end = self.gauss_newton(
+            points, initial, at_start, first_stage=len(self.schedule) - 1
+        )
+        if r_flags not in ("", DEGENERATE) or r_end is None or self._fit_of(r_end) >= end_fit:
+            return pose, iterations + r_iterations, flags, at_end
+        return r_pose, iterations + r_iterations, r_flags, r_end
 
     def _fit_of(self, evaluated: tuple) -> float:
         """`fit_costs` of an evaluation (q, sdf, valid) with all levels, at the final kernel scale."""
