@@ -38,6 +38,7 @@ import torch.nn.functional as F
 from nfslam.field import NeuralField
 from nfslam.geometry import transform_points, voxel_downsample, voxel_keys
 from nfslam.mapping.columns import gathered_corners
+from nfslam.mapping.frame_adam import FrameAdam
 from nfslam.mapping.replay import ReplayBuffer
 from nfslam.mapping.sampler import (
     BEHIND,
@@ -87,18 +88,16 @@ _WARM: set[str] = set()  # device types whose one-time costs are paid
 
 
 def _warm_up(device: torch.device) -> None:
-    """Pay the process' one-time costs of mapping when the mapper is built, not in the first frame.
+    """Pay the process' one-time cost of mapping when the mapper is built, not in the first frame.
 
-    The first `torch.optim.Adam` of a process imports torch's compiler stack (1.1–1.7 s on this machine)
-    and the first KD-tree imports Open3D (0.6–0.9 s): together 80 % of the first frame's mapping time on
-    KITTI, which then read as a 2.5 s frame in `timings.csv` and the fps. Cached after the first call.
+    The first KD-tree imports Open3D (0.6–0.9 s on this machine): most of the first frame's mapping time
+    on KITTI otherwise, which then read as a slow frame in `timings.csv` and the fps. (`FrameAdam` is the
+    reason no compiler stack is imported: see `nfslam.mapping.frame_adam`.) Cached after the first call.
     """
     if device.type in _WARM:
         return
     import open3d  # noqa: F401  (the nearest-neighbour targets' KD-tree)
 
-    probe = torch.zeros(1, device=device, requires_grad=True)
-    torch.optim.Adam([probe], fused=True)
     _WARM.add(device.type)
 
 
@@ -363,7 +362,7 @@ class Mapper:
         sem = _SemanticBatch(self, semantic, train_decoders, groups) if semantic is not None else None
         # Fused Adam: one kernel per parameter instead of ~10 elementwise passes over each frame-local
         # table (2.4 → 0.4 ms per step on KITTI's ~170 k touched rows, 2 CPU cores); same update rule.
-        adam = torch.optim.Adam(groups, fused=True)
+        adam = FrameAdam(groups)
         # The regulariser's gradient 2 γ_k Ω (w - w_prev), with its per-frame constant factor 2 γ_k Ω.
         reg = [omega[k] * (2.0 * self.reg_weights[k]) if self.reg_weights[k] > 0 else None for k in range(n_levels)]
 
@@ -411,7 +410,7 @@ class Mapper:
                 if reg[k] is not None:
                     g.addcmul_(reg[k], local[k].detach() - anchor[k])
             adam.step()
-            adam.zero_grad(set_to_none=True)
+            adam.zero_grad()
             loss_value = float(loss.detach())
             clock.lap("optimizer")
         with torch.no_grad():
