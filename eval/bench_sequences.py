@@ -358,14 +358,16 @@ def main() -> None:
         return
     args.work.mkdir(parents=True, exist_ok=True)
     seqs = args.seqs.split(",")
-    # the other sequences' records in --out stay (each names the commit it was measured on)
+    # every record in --out stays until its sequence's new run has finished (each names the commit it was
+    # measured on), so a run cut off half-way leaves the file whole
     kept = json.loads(args.out.read_text()).get("records", []) if args.out.is_file() else []
-    doc = {**header(), "records": [r for r in kept if r["seq"] not in seqs]}
+    doc = {**header(), "records": kept}
     for seq in seqs:
         record = {**run_sequence(seq, args.work, args.frames), "git": git_info()}
         if args.mesh_frames:
             record["mesh"] = mesh_figures(seq, args.work, args.mesh_frames)
-        doc["records"] = sorted([*doc["records"], record], key=lambda r: r["seq"])
+        others = [r for r in doc["records"] if r["seq"] != seq]
+        doc["records"] = sorted([*others, record], key=lambda r: r["seq"])
         write_json(args.out, doc)
         n = record["nfslam"]
         ates = ", ".join(f"{k} {v:.3f}" for k, v in record["ate_m"].items())
