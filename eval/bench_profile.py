@@ -5,15 +5,15 @@
                                  [--device cpu] [--work /tmp/bench_profile] [--out eval/results/profile.json]
                                  [--render]
 
-Runs `nfslam run`'s loop (`runner.run_pipeline`: run directory, checkpoints every 50 frames) with the
-preset on each sequence and splits every frame's time into the pipeline's own stages (`FrameResult.stage_ms`):
-load and preprocess; deskew; tracking (scan down-sampling, the Gauss–Newton stages by the number of levels
-active, the fit and validity checks, the pose search); mapping (down-sampling, ray sampling, nearest-point
-targets, voxel allocation, replay, look-ups, the optimiser's forward/backward and steps, the write-back);
-then the checkpoints, and what is left of the wall time (recording the run directory, the loop itself).
-Beside them: points per scan and after down-sampling, training samples, voxels per level at the end, and
-the map's memory, the number and size of the checkpoints, and the process's peak resident memory.
-Speed-ups are chosen from this table and shown in it.
+Runs `nfslam run`'s loop (`runner.run_pipeline`: run directory, checkpoints every 50 frames or, where writing
+would take more than 3 % of the time, later) with the preset on each sequence and splits every frame's time
+into the pipeline's own stages (`FrameResult.stage_ms`): load and preprocess; deskew; tracking (scan
+down-sampling, the Gauss–Newton stages by the number of levels active, the fit and validity checks, the pose
+search); mapping (down-sampling, ray sampling, nearest-point targets, voxel allocation, replay, look-ups, the
+optimiser's forward/backward and steps, the write-back); then the checkpoints, and what is left of the wall
+time (recording the run directory, the loop itself). Beside them: points per scan and after down-sampling,
+training samples, voxels per level at the end, and the map's memory, the number and size of the checkpoints,
+and the process's peak resident memory. Speed-ups are chosen from this table and shown in it.
 
 Sequences: `kitti-tiny` (`../shared/data/kitti00_tiny`, 25 real scans), `town` (`nfslam simulate --preset
 town`, its first `--town-frames` scans) and, with `--trajectory`, a sequence simulated along a KITTI pose
@@ -175,7 +175,8 @@ def markdown(doc: dict) -> str:
     """docs/benchmarks.md's section."""
     about = (
         "Where a frame's time goes: `nfslam run`'s loop with the preset, mean milliseconds per frame in each "
-        "stage (the pipeline's own stage clock), checkpoints every 50 frames, and the sizes behind them."
+        "stage (the pipeline's own stage clock), checkpoints every 50 frames (later where writing would take "
+        "more than 3 % of the time), and the sizes behind them."
     )
     names = list(doc["sequences"])
     details = [f"- preset: `{doc['preset']}`"]

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import time
 from pathlib import Path
 
 import numpy as np
@@ -11,7 +12,7 @@ import torch
 from nfslam.datasets import open_sequence
 from nfslam.results import Run
 from nfslam.runconfig import load_run_config
-from nfslam.runner import run_pipeline
+from nfslam.runner import CheckpointClock, run_pipeline
 from tests.conftest import run_cli
 
 # A deliberately small configuration: this file checks the loop's mechanics, not its accuracy.
@@ -54,6 +55,16 @@ def test_resume_after_interrupt_gives_the_same_poses(sim_tiny: Path, tmp_path: P
     # CUDA's atomic scatter-adds sum in no fixed order, so the two runs differ by rounding there
     np.testing.assert_allclose(b.poses, a.poses, atol=1e-6 if device == "cpu" else 1e-3)
     assert list(b.timings["frame"]) == list(range(6))
+
+
+def test_checkpoints_wait_until_their_write_time_is_a_small_share() -> None:
+    clock = CheckpointClock(every=2, share=0.25, first=0)
+    assert not clock.due(1) and clock.due(2)  # the first one: `every` frames in
+    clock.written(2, write_s=0.05)  # so the next waits 0.2 s of run time, however many frames pass
+    assert not clock.due(4) and not clock.due(40)
+    time.sleep(0.25)
+    assert not clock.due(3) and clock.due(4)
+    assert not CheckpointClock(every=0, share=0.25, first=0).due(50)
 
 
 def test_run_cli_slam_and_bad_resume(sim_tiny: Path, tmp_path: Path) -> None:

@@ -18,6 +18,12 @@ from nfslam.pipeline import FrameResult, Pipeline
 from nfslam.results import RunWriter
 from nfslam.runconfig import RunConfig, config_dict
 
+# The most of a run's wall time that checkpoints may take: after each one the next waits (beyond
+# `checkpoint_every` frames) until the run has spent 1/CHECKPOINT_SHARE times its write time since, so a
+# long run whose map, and with it each checkpoint, grows keeps the cost at a few per cent instead of
+# rewriting gigabytes every 50 frames; a resume then redoes at most that much more.
+CHECKPOINT_SHARE = 0.03
+
 
 @dataclass
 class RunOutcome:
@@ -48,6 +54,7 @@ def run_pipeline(
     overwrite: bool = False,
     resume: bool = False,
     checkpoint_every: int = 50,
+    checkpoint_share: float = CHECKPOINT_SHARE,
     mesh: bool = False,
     mesh_resolution: float | None = None,
     mesh_levels: int | None = None,
@@ -57,7 +64,9 @@ def run_pipeline(
     """Process `frames` of `sequence` through the frame loop (`frameloop.run_frames`), appending each
     frame to the run directory as it finishes.
 
-    Every `checkpoint_every` frames the pipeline's state is saved atomically; `resume=True` continues
+    Every `checkpoint_every` frames, or later where the last checkpoint's write time would exceed
+    `checkpoint_share` of the time since (`CheckpointClock`), the pipeline's state is saved atomically;
+    `resume=True` continues
     from the last checkpoint (the run directory's later lines are dropped and redone), so the result
     equals an uninterrupted run. Ctrl-C or SIGTERM close the directory as `interrupted` (the checkpoint
     stays for `--resume`), an exception as `failed`; both re-raise.
@@ -73,6 +82,7 @@ def run_pipeline(
         for stale in ("mesh_labels.npy", "gt_scans.ply"):
             (run_dir / stale).unlink(missing_ok=True)
     outcome = RunOutcome(run_dir=run_dir, pipeline=pipeline, resumed_at=first if resume else None)
+    clock = CheckpointClock(checkpoint_every, checkpoint_share, first)
 
     def after_frame(result: FrameResult) -> None:
         outcome.frames_done += 1
@@ -81,10 +91,12 @@ def run_pipeline(
         if on_frame is not None:
             on_frame(result)
         done = result.index + 1
-        if checkpoint_every > 0 and (done - start) % checkpoint_every == 0 and done < stop:
+        if done < stop and clock.due(done):
             t = time.perf_counter()
             save_checkpoint(run_dir / CHECKPOINT, pipeline.checkpoint_state(done))
-            outcome.checkpoint_ms += (time.perf_counter() - t) * 1000.0
+            write_s = time.perf_counter() - t
+            clock.written(done, write_s)
+            outcome.checkpoint_ms += write_s * 1000.0
             outcome.checkpoints += 1
             outcome.checkpoint_bytes = (run_dir / CHECKPOINT).stat().st_size
 
@@ -99,6 +111,24 @@ def run_pipeline(
     (run_dir / CHECKPOINT).unlink(missing_ok=True)  # a finished run needs no resume point
     outcome.wall_s = time.perf_counter() - t0
     return outcome
+
+
+class CheckpointClock:
+    """When the next checkpoint is due: `every` frames after the last, and not before the run has spent
+    `1 / share` times the last write's duration since it (0 frames: never)."""
+
+    def __init__(self, every: int, share: float, first: int) -> None:
+        self.every, self.share = every, share
+        self.last_frame, self.last_time, self.wait_s = first, time.perf_counter(), 0.0
+
+    def due(self, done: int) -> bool:
+        if self.every <= 0 or done - self.last_frame < self.every:
+            return False
+        return time.perf_counter() - self.last_time >= self.wait_s
+
+    def written(self, done: int, write_s: float) -> None:
+        self.last_frame, self.last_time = done, time.perf_counter()
+        self.wait_s = write_s / self.share if self.share > 0 else 0.0
 
 
 def _write_loops(outcome: RunOutcome, writer: RunWriter, start: int) -> None:

@@ -97,7 +97,13 @@ OverwriteOpt = Annotated[bool, typer.Option("--overwrite", help="Replace an exis
 ResumeOpt = Annotated[
     bool, typer.Option("--resume", help="Continue a killed or interrupted run from its last checkpoint.")
 ]
-CheckpointEveryOpt = Annotated[int, typer.Option("--checkpoint-every", help="Frames between checkpoints (0: none).")]
+CheckpointEveryOpt = Annotated[
+    int,
+    typer.Option(
+        "--checkpoint-every",
+        help="Frames between checkpoints, at least (0: none); more where writing would exceed 3 % of the time.",
+    ),
+]
 DeviceOpt = Annotated[str | None, typer.Option("--device", help="cpu or cuda. Overrides config key device.")]
 MeshOpt = Annotated[bool, typer.Option("--mesh/--no-mesh", help="Write mesh.ply after the last frame.")]
 MeshResolutionOpt = Annotated[
