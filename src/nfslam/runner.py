@@ -54,7 +54,6 @@ def run_pipeline(
     overwrite: bool = False,
     resume: bool = False,
     checkpoint_every: int = 50,
-    checkpoint_share: float = CHECKPOINT_SHARE,
     mesh: bool = False,
     mesh_resolution: float | None = None,
     mesh_levels: int | None = None,
@@ -65,11 +64,10 @@ def run_pipeline(
     frame to the run directory as it finishes.
 
     Every `checkpoint_every` frames, or later where the last checkpoint's write time would exceed
-    `checkpoint_share` of the time since (`CheckpointClock`), the pipeline's state is saved atomically;
-    `resume=True` continues
-    from the last checkpoint (the run directory's later lines are dropped and redone), so the result
-    equals an uninterrupted run. Ctrl-C or SIGTERM close the directory as `interrupted` (the checkpoint
-    stays for `--resume`), an exception as `failed`; both re-raise.
+    CHECKPOINT_SHARE of the time since (`CheckpointClock`), the pipeline's state is saved atomically;
+    `resume=True` continues from the last checkpoint (the run directory's later lines are dropped and
+    redone), so the result equals an uninterrupted run. Ctrl-C or SIGTERM close the directory as
+    `interrupted` (the checkpoint stays for `--resume`), an exception as `failed`; both re-raise.
     """
     start, stop = frames
     run_dir = Path(run_dir)
@@ -82,7 +80,7 @@ def run_pipeline(
         for stale in ("mesh_labels.npy", "gt_scans.ply"):
             (run_dir / stale).unlink(missing_ok=True)
     outcome = RunOutcome(run_dir=run_dir, pipeline=pipeline, resumed_at=first if resume else None)
-    clock = CheckpointClock(checkpoint_every, checkpoint_share, first)
+    clock = CheckpointClock(checkpoint_every, CHECKPOINT_SHARE, first)
 
     def after_frame(result: FrameResult) -> None:
         outcome.frames_done += 1
@@ -115,7 +113,7 @@ def run_pipeline(
 
 class CheckpointClock:
     """When the next checkpoint is due: `every` frames after the last, and not before the run has spent
-    `1 / share` times the last write's duration since it (0 frames: never)."""
+    `1 / share` (> 0) times the last write's duration since it (0 frames: never)."""
 
     def __init__(self, every: int, share: float, first: int) -> None:
         self.every, self.share = every, share
@@ -128,7 +126,7 @@ class CheckpointClock:
 
     def written(self, done: int, write_s: float) -> None:
         self.last_frame, self.last_time = done, time.perf_counter()
-        self.wait_s = write_s / self.share if self.share > 0 else 0.0
+        self.wait_s = write_s / self.share
 
 
 def _write_loops(outcome: RunOutcome, writer: RunWriter, start: int) -> None:
