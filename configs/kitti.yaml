@@ -28,6 +28,16 @@ mapping:
   # roll changes: on simulated 07 the trajectory tilted 1.2° and drifted 2.6 m in height. Keeping 0.9 of a
   # row's importance per frame bounds it at ~10 frames' worth (07 frames 0-600: tilt 1.16° -> 0.12°).
   importance_decay: 0.9
+  # A tenth of the paper's forgetting weights (as synthetic-map): with the full ones, road first mapped
+  # from afar, sparse and at grazing angles, keeps its low fit when close scans see it, the tracker
+  # sinks onto it and the next scans are mapped lower still (simulated 8 % climb, 88 frames: the own-pose
+  # mesh 23 % worse in C-L1 than the ground-truth-pose one; with these 7 %).
+  reg_weights: [0.001, 0.0003, 0.0001]
+  # The MLPs train over the first 30 frames, then stay fixed (the shared decoders must not drift with
+  # each new street). After only 10 they are a draw of those frames' samples: the same 88 simulated
+  # frames mapped with ground-truth poses read C-L1 7.8-9.7 cm over three sampling seeds, 7.7-7.8 cm
+  # with 30.
+  freeze_decoders_after: 30
   # Replaying the field's own surface near the sensor re-teaches it what it already holds, against the
   # new scan; with the decoders frozen only the rows a scan sees are trained, so no street forgets without
   # it. With replay on the town's odometry read 0.235 m, off 0.028 m (importance_decay 0.9 in both).
