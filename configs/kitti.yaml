@@ -31,7 +31,8 @@ mapping:
   # A tenth of the paper's forgetting weights (as synthetic-map): with the full ones, road first mapped
   # from afar, sparse and at grazing angles, keeps its low fit when close scans see it, the tracker
   # sinks onto it and the next scans are mapped lower still (simulated 8 % climb, 88 frames: the own-pose
-  # mesh 23 % worse in C-L1 than the ground-truth-pose one; with these 7 %).
+  # mesh 11 % worse in C-L1 than the ground-truth-pose one; with these 7 %). The price: a young map
+  # slides more under the tracker along the road (88 frames with 0.3° vibration: ATE 0.011 -> 0.025 m).
   reg_weights: [0.001, 0.0003, 0.0001]
   # The MLPs train over the first 30 frames, then stay fixed (the shared decoders must not drift with
   # each new street). After only 10 they are a draw of those frames' samples: the same 88 simulated
