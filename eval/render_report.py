@@ -254,40 +254,51 @@ def distance(metres: float) -> str:
     return f"{metres / 1000:.2f} km" if metres >= 1000 else f"{metres:.0f} m"
 
 
+def folded(what: str, parts: list[str], machine: str, commands: list[str]) -> list[tuple[str, str, str, str]]:
+    """One headline row for several sequences: their figures one after another, each command once."""
+    if not parts:
+        return []
+    unique = list(dict.fromkeys(commands))
+    return [(what, "<br>".join(parts), machine, ", ".join(f"`{c}`" for c in unique))]
+
+
 def rows_sequences(docs: dict[str, dict]) -> list[tuple[str, str, str, str]]:
+    """The full-length runs in one row and their mesh cuts in another, sequence by sequence. Each record is
+    measured on its own (the file keeps the others'), so the row names the commands that reproduce them
+    rather than the last command that wrote the file."""
     doc = docs.get("sequences")
     if doc is None:
         return []
-    rows = []
     machine = machine_of(doc)
-    # Each record is measured on its own (the file keeps the others'), so each row names the command that
-    # reproduces it rather than the last command that wrote the file.
-    command = lambda r: f"`python eval/bench_sequences.py --seqs {r['seq']}`"  # noqa: E731
-    for r in doc.get("records", []):
+    records = doc.get("records", [])
+    command = lambda r: f"python eval/bench_sequences.py --seqs {r['seq']}"  # noqa: E731
+    runs = []
+    for r in records:
         n = r["nfslam"]
         order = sorted(
             r["ate_m"], key=lambda m: (m != "nfslam", list(METHOD_NAMES).index(m) if m in METHOD_NAMES else 9)
         )
         ates = ", ".join(f"{METHOD_NAMES.get(m, m)} {r['ate_m'][m]:.3f} m" for m in order)
-        result = f"ATE {ates}; nfslam {n['fps']:.2f} fps, {n['flagged']} flagged"
+        result = f"{r['seq']} ({r['frames']} frames, {distance(n['distance_m'])}): ATE {ates}; "
+        result += f"nfslam {n['fps']:.2f} fps, {n['flagged']} flagged"
         if n.get("peak_rss_mib") is not None:
             result += f", peak RSS {n['peak_rss_mib'] / 1024:.2f} GiB"
         result += f", map {n['map_mib_final']:.0f} MiB ({n['map_mib_per_100m']:.1f} MiB per 100 m)"
-        what = (
-            f"simulated KITTI {r['seq']} along its real trajectory: {r['frames']} frames, {distance(n['distance_m'])}"
-        )
-        rows.append((what, result, machine, command(r)))
-    for r in doc.get("records", []):
-        if "mesh" not in r:
-            continue
+        runs.append(result)
+    rows = folded(
+        "simulated KITTI sequences along their real trajectories", runs, machine, [command(r) for r in records]
+    )
+    cuts = [r for r in records if "mesh" in r]
+    meshes = []
+    for r in cuts:
         m = r["mesh"]
-        what = f"simulated KITTI {r['seq']} frames {m['frames']}: mesh from nfslam's poses vs from ground-truth poses"
-        result = (
-            f"C-L1 {100 * m['own']['chamfer_l1']:.1f} vs {100 * m['gt']['chamfer_l1']:.1f} cm "
-            f"(×{m['c_l1_ratio']:.2f}), F-score {m['own']['fscore']:.1f} vs {m['gt']['fscore']:.1f} % "
-            f"(×{m['f_ratio']:.2f})"
+        meshes.append(
+            f"{r['seq']} frames {m['frames']}: C-L1 {100 * m['own']['chamfer_l1']:.1f} vs "
+            f"{100 * m['gt']['chamfer_l1']:.1f} cm (×{m['c_l1_ratio']:.2f}), F-score {m['own']['fscore']:.1f} vs "
+            f"{m['gt']['fscore']:.1f} % (×{m['f_ratio']:.2f})"
         )
-        rows.append((what, result, machine, f"`{m['command']}`" if "command" in m else command(r)))
+    what = "simulated KITTI sequences: mesh from nfslam's poses vs from ground-truth poses"
+    rows += folded(what, meshes, machine, [r["mesh"].get("command", command(r)) for r in cuts])
     return rows
 
 
@@ -295,8 +306,9 @@ def rows_loops(docs: dict[str, dict]) -> list[tuple[str, str, str, str]]:
     doc = docs.get("loops")
     if doc is None:
         return []
-    rows = []
-    for r in doc.get("records", []):
+    records = doc.get("records", [])
+    lines = []
+    for r in records:
         parts = []
         for m, f in r["methods"].items():
             parts.append(
@@ -305,13 +317,13 @@ def rows_loops(docs: dict[str, dict]) -> list[tuple[str, str, str, str]]:
             )
         cost = r["methods"].get("nfslam") or next(iter(r["methods"].values()))
         share = 100.0 * cost["loop_ms_per_frame"] / max(cost["run_ms_per_frame"], 1e-9)
-        result = (
-            "ATE odometry → with loop closure: " + ", ".join(parts)
+        lines.append(
+            f"{r['seq']} ({r['frames']} frames): " + ", ".join(parts)
             + f"; loop closer {cost['loop_ms_per_frame']:.1f} ms per frame ({share:.1f} % of nfslam's frame time)"
         )  # fmt: skip
-        what = f"loop closure (`nfslam close-loops`) on simulated KITTI {r['seq']}: {r['frames']} frames"
-        rows.append((what, result, machine_of(doc), f"`python eval/bench_loops.py --seqs {r['seq']}`"))
-    return rows
+    what = "loop closure (`nfslam close-loops`) on simulated KITTI, ATE odometry → with loop closure"
+    commands = [f"python eval/bench_loops.py --seqs {r['seq']}" for r in records]
+    return folded(what, lines, machine_of(doc), commands)
 
 
 def rows_mapping_table(docs: dict[str, dict]) -> list[tuple[str, str, str, str]]:
