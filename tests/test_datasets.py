@@ -71,6 +71,17 @@ def test_kitti_vertical_angle_correction(kitti_tiny: Path) -> None:
     np.testing.assert_allclose(on, corrected, atol=1e-6)
 
 
+def test_vertical_angle_correction_equals_kiss_icp(kitti_tiny: Path) -> None:
+    """The closed form returns KISS-ICP's own correction, value for value, on real scans."""
+    from kiss_icp.pybind import kiss_icp_pybind
+
+    for path in sorted((kitti_tiny / "sequences" / "00" / "velodyne").glob("*.bin"))[:5]:
+        raw, _, _ = read_scan(path)
+        raw = np.vstack((raw, [[0.0, 0.0, 1.5]]))  # a point on the vertical axis, which has no rotation axis
+        kiss = kiss_icp_pybind._correct_kitti_scan(kiss_icp_pybind._Vector3dVector(raw.astype(np.float64)))
+        np.testing.assert_array_equal(correct_vertical_angle(raw), np.asarray(kiss, dtype=np.float32))
+
+
 def _real_scans(kitti_tiny: Path, n: int) -> list[np.ndarray]:
     files = sorted((kitti_tiny / "sequences" / "00" / "velodyne").glob("*.bin"))[:n]
     return [np.fromfile(f, dtype=np.float32).reshape(-1, 4) for f in files]

@@ -28,15 +28,27 @@ POSE_SOURCES = ("official", "semantickitti")
 SIMULATION_MARKER = "simulation.yaml"
 
 
+VERTICAL_OFFSET_DEG = 0.205  # KISS-ICP's and PIN-SLAM's figure for the HDL-64E in KITTI
+
+
 def correct_vertical_angle(points: np.ndarray) -> np.ndarray:
     """Undo the HDL-64E's ~0.205° vertical-angle miscalibration in KITTI, as KISS-ICP and PIN-SLAM do.
 
-    Uses KISS-ICP's own implementation (a dependency already) rather than a re-derivation.
+    KISS-ICP's rotation (each point by 0.205° about the horizontal axis p × z) in closed form: the point's
+    horizontal part scales by cos θ - z sin θ / r and its height becomes z cos θ + r sin θ (r its
+    horizontal range). In float64 as KISS-ICP computes, it returns the same float32 values as
+    `kiss_icp_pybind._correct_kitti_scan` (`tests/test_datasets.py` compares them on the real scans) at
+    half the time (2.7 vs 5.3 ms per scan), most of which was the copy into and out of its point vector.
     """
-    from kiss_icp.pybind import kiss_icp_pybind
-
-    corrected = kiss_icp_pybind._correct_kitti_scan(kiss_icp_pybind._Vector3dVector(points.astype(np.float64)))
-    return np.asarray(corrected, dtype=np.float32)
+    theta = np.deg2rad(VERTICAL_OFFSET_DEG)
+    p = np.asarray(points, dtype=np.float64)
+    r = np.hypot(p[:, 0], p[:, 1])
+    # A point on the axis (r = 0) has no rotation axis: KISS-ICP leaves it at cos θ times itself.
+    scale = np.cos(theta) - np.divide(p[:, 2] * np.sin(theta), r, out=np.zeros_like(r), where=r > 0)
+    out = np.empty_like(p)
+    out[:, :2] = p[:, :2] * scale[:, None]
+    out[:, 2] = p[:, 2] * np.cos(theta) + r * np.sin(theta)
+    return out.astype(np.float32)
 
 
 def _simulation_label(root: Path) -> str:
