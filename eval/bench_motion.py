@@ -1,7 +1,7 @@
 """Motion robustness: nfslam and KISS-ICP on the same scans, driven through one street corner many ways.
 
     python eval/bench_motion.py [--cells yaw4,every3,...] [--frames N] [--work /tmp/bench_motion]
-                                [--out eval/results/motion.json] [--threads 1] [--mesh-cells yaw6,...]
+                                [--out eval/results/motion.json] [--threads 1] [--mesh-cells yaw6,...] [--mesh-seeds N]
 
 One simulated scene family (a street grid with one 90° left turn at a junction, 64-beam scans at 10 Hz)
 is driven with different motion: the turn's peak yaw rate (yaw2..yaw8, °/frame), the cruise speed
@@ -28,7 +28,8 @@ On the `--mesh-cells` (by default the envelope's edges, MESH_CELLS: 6° per fram
 vibration, 8 % grade, every 3rd scan, a start inside a 4° per frame turn) the fed frames are also mapped by
 `nfslam run --mesh` with nfslam's own poses and with ground-truth poses (`--poses gt`), and both meshes
 scored by `nfslam eval-mesh` against the simulator's mesh without alignment: the pose must be good in
-height and pitch, not only after an SE(3) alignment, for the two maps to agree.
+height and pitch, not only after an SE(3) alignment, for the two maps to agree. With `--mesh-seeds N` each
+pair is made with mapping seeds 0..N-1 and the ratio is their mean (one draw spreads ±10 %).
 
 KISS-ICP 1.3.0 deskews a scan to the end of its sweep; where it deskews (scans with per-point times) its
 ATE is taken against the ground truth half a frame later (interpolated), the mid-sweep figure is kept as
@@ -520,7 +521,7 @@ def run_cell(cell: Cell, args: argparse.Namespace, sims: dict, base: RunConfig) 
         record["sim"] = {"root": str(sims[cell.source][0]), **{k: getattr(cfg, k) for k in keys}}
     record = {**record, **cell_figures(cell, sequence, frames, config, args.threads)}
     if cell.name in args.mesh_cells.split(","):
-        record["mesh"] = cell_mesh(cell, sims, frames, args.work)
+        record["mesh"] = cell_mesh(cell, sims, frames, args.work, args.mesh_seeds)
     return record
 
 
@@ -530,17 +531,18 @@ def frames_argument(frames: list[int]) -> str | None:
     return f"{frames[0]}:{frames[-1] + 1}:{steps.pop()}" if len(steps) == 1 else None
 
 
-def cell_mesh(cell: Cell, sims: dict, frames: list[int], work: Path) -> dict:
+def cell_mesh(cell: Cell, sims: dict, frames: list[int], work: Path, seeds: int = 1) -> dict:
     """The cell's frames mapped by `nfslam run --mesh` with nfslam's own poses and with ground-truth poses,
     both meshes scored by `nfslam eval-mesh` against the simulator's mesh without alignment (as
     bench_sequences does): a pose that is good in height and pitch, not only after an SE(3) alignment,
-    gives the same map. Only for simulated cells with evenly spaced frames and the preset's deskewing."""
+    gives the same map. Only for simulated cells with evenly spaced frames and the preset's deskewing;
+    over `seeds` mapping seeds, the mean of their ratios (`bench_sequences.mesh_pair`)."""
     cut = frames_argument(frames)
     if cell.source not in sims or cut is None or cell.hide_times or cell.deskew not in (None, "auto"):
         return {"skipped": "not a simulated, evenly spaced cut with the preset's deskewing"}
     out = work / "meshes" / cell.name
     shutil.rmtree(out, ignore_errors=True)  # a mesh of other code is not re-used
-    return {"frames": cut, **mesh_pair(sims[cell.source][0], out, "--frames", cut)}
+    return {"frames": cut, **mesh_pair(sims[cell.source][0], out, "--frames", cut, seeds=seeds)}
 
 
 def header(args: argparse.Namespace, config: RunConfig) -> dict:
@@ -678,6 +680,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument(
         "--mesh-cells", default=",".join(MESH_CELLS), help="cells whose own- vs gt-pose meshes are scored ('': none)"
     )
+    parser.add_argument("--mesh-seeds", type=int, default=1, help="mapping seeds per mesh pair (ratios: their mean)")
     parser.add_argument("--render", action="store_true", help="only write the Markdown report of --out")
     parser.add_argument(
         "--update", action="store_true", help="keep the other cells of an existing --out, replacing those run"

@@ -2,7 +2,7 @@
 
     python eval/bench_sequences.py [--seqs 03,07,05,00] [--work /tmp/bench_sequences]
                                    [--out eval/results/sequences.json] [--frames A:B] [--render]
-                                   [--mesh-only] [--mesh-frames A:B]
+                                   [--mesh-only] [--mesh-frames A:B] [--mesh-seeds N]
 
 Each sequence is simulated along its official ground-truth trajectory (`../shared/data/kitti_gt_poses/SS.txt`;
 00: `../shared/data/kitti00_trajectories/KITTI_00_gt.txt`) with `nfslam simulate OUT --trajectory FILE`:
@@ -21,7 +21,8 @@ frames: how far apart the two passes put the same street, the doubled walls a ma
 memory each pass added per 100 m. PNG plots (memory vs distance, time per frame vs frame) go beside the
 results file, under `eval/figures/`. `--render` prints the Markdown report of the results file only.
 `--mesh-only` measures the own- vs gt-pose mesh cut of the named sequences alone, into their existing
-records (the mesh row names its own commit and command).
+records (the mesh row names its own commit and command). `--mesh-seeds N` makes each mesh pair with mapping
+seeds 0..N-1 and reports the mean of their ratios, each seed's beside it (one draw spreads ±10 %).
 
 Simulations and runs are cached under `--work` (a completed run is not redone). Run it alone: the fps
 figures are only as good as the machine's idleness.
@@ -103,21 +104,41 @@ def run_sequence(seq: str, work: Path, frames: str | None) -> dict:
     return record
 
 
-def mesh_figures(seq: str, work: Path, frames: str) -> dict:
+def mesh_figures(seq: str, work: Path, frames: str, seeds: int = 1) -> dict:
     """On the cut `frames` of the sequence (simulated as a cut, so its ground-truth mesh covers what the
     cut sees): the mesh of nfslam's own poses and the mesh of the ground-truth poses (`--poses gt`), both
     scored by `nfslam eval-mesh` against the simulator's mesh, without alignment. The pose is good in
     height and pitch only when the two agree."""
     root = simulate(seq, work, frames)
-    return {"frames": frames, **mesh_pair(root, work / f"mesh{seq}-{frames.replace(':', '_')}")}
+    return {"frames": frames, **mesh_pair(root, work / f"mesh{seq}-{frames.replace(':', '_')}", seeds=seeds)}
 
 
-def mesh_pair(root: Path, out: Path, *run_args: str) -> dict:
+def mesh_pair(root: Path, out: Path, *run_args: str, seeds: int = 1) -> dict:
     """`nfslam run --mesh` (with `run_args`, e.g. a `--frames` cut) of the sequence at `root` twice, with
     nfslam's own poses and with the ground truth's (`--poses gt`), into `out`; each mesh scored by
     `nfslam eval-mesh` against the simulator's mesh, without alignment; the two and their ratios. Runs
-    with a mesh already in `out` are re-used."""
-    common = ["--dataset", "kitti", "--root", root, "--seq", "00", "-c", PRESET, "--output", out, "--mesh", *run_args]
+    with a mesh already in `out` are re-used.
+
+    With `seeds` > 1 the pair is made once per mapping seed (`mapping.seed` 0, 1, ...; seed 0 in `out`
+    itself, the others in `out/seed<s>`): one 100–200-frame mesh is a draw of its frames' random samples
+    (the ground-truth-pose mesh alone spreads ±10 % over seeds), so a 10 % bound is read on the mean of the
+    seeds' ratios. The own and gt figures are then the seeds' means, and `seeds` lists each pair."""
+    pairs = [one_pair(root, out if s == 0 else out / f"seed{s}", s, run_args) for s in range(max(seeds, 1))]
+    if len(pairs) == 1:
+        return pairs[0]
+    mean = {src: {k: float(np.mean([p[src][k] for p in pairs])) for k in MESH_KEYS} for src in ("own", "gt")}
+    ratios = {k: float(np.mean([p[k] for p in pairs])) for k in ("c_l1_ratio", "f_ratio")}
+    return {**mean, **ratios, "seeds": [{"seed": s, **p} for s, p in enumerate(pairs)]}
+
+
+def one_pair(root: Path, out: Path, seed: int, run_args: tuple[str, ...]) -> dict:
+    """`mesh_pair`'s own- and gt-pose meshes with mapping seed `seed` (0: the preset as it ships)."""
+    preset = PRESET
+    if seed:
+        out.mkdir(parents=True, exist_ok=True)
+        preset = str(out / "preset.yaml")
+        Path(preset).write_text(f"base: {PRESET}\nmapping:\n  seed: {seed}\n")
+    common = ["--dataset", "kitti", "--root", root, "--seq", "00", "-c", preset, "--output", out, "--mesh", *run_args]
     figures = {}
     for source, extra in (("own", []), ("gt", ["--poses", "gt", "--tag", "gt-poses"])):
         run_dir = next(iter(sorted(out.glob("*-nfslam" if source == "own" else "*-gt-poses"))), None)
@@ -318,12 +339,19 @@ def mesh_cells(m: dict) -> str:
     """A `mesh_pair` result as table cells: C-L1 own, C-L1 gt poses (cm), ratio, F own, F gt poses (%), ratio."""
     own, gt = m["own"], m["gt"]
     return (
-        f"{100 * own['chamfer_l1']:.1f} | {100 * gt['chamfer_l1']:.1f} | {m['c_l1_ratio']:.2f} | "
-        f"{own['fscore']:.1f} | {gt['fscore']:.1f} | {m['f_ratio']:.2f}"
+        f"{100 * own['chamfer_l1']:.1f} | {100 * gt['chamfer_l1']:.1f} | {ratio_text(m, 'c_l1_ratio')} | "
+        f"{own['fscore']:.1f} | {gt['fscore']:.1f} | {ratio_text(m, 'f_ratio')}"
     )
 
 
-def remesh(seqs: list[str], work: Path, out: Path, frames: str) -> None:
+def ratio_text(m: dict, key: str) -> str:
+    """A ratio, and over several mapping seeds its mean with each seed's value after it."""
+    if "seeds" not in m:
+        return f"{m[key]:.2f}"
+    return f"{m[key]:.2f} ({' / '.join(f'{p[key]:.2f}' for p in m['seeds'])}; {len(m['seeds'])} seeds)"
+
+
+def remesh(seqs: list[str], work: Path, out: Path, frames: str, seeds: int = 1) -> None:
     """The own- vs gt-pose mesh cut of `seqs` (measured on this commit, which the mesh row names) into their
     records in `out`, which keep their full runs' figures: the cut costs minutes, a full run hours."""
     doc = json.loads(out.read_text())
@@ -332,7 +360,8 @@ def remesh(seqs: list[str], work: Path, out: Path, frames: str) -> None:
         if seq not in records:
             raise SystemExit(f"{out}: no record of sequence {seq} to add a mesh to (run the benchmark on it first)")
         command = f"python eval/bench_sequences.py --seqs {seq} --mesh-only --mesh-frames {frames}"
-        records[seq]["mesh"] = {**mesh_figures(seq, work, frames), "git": git_info(), "command": command}
+        command += f" --mesh-seeds {seeds}" if seeds > 1 else ""
+        records[seq]["mesh"] = {**mesh_figures(seq, work, frames, seeds), "git": git_info(), "command": command}
         m = records[seq]["mesh"]
         print(f"{seq} {frames}: C-L1 x{m['c_l1_ratio']:.2f}, F x{m['f_ratio']:.2f}", flush=True)
         write_json(out, doc)
@@ -347,6 +376,7 @@ def main() -> None:
     ap.add_argument("--out", type=Path, default=ROOT / "eval" / "results" / "sequences.json")
     ap.add_argument("--frames", default=None, help="a cut A:B of every sequence (a quick check, not the benchmark)")
     ap.add_argument("--mesh-frames", default="0:200", help="cut for the own- vs gt-pose mesh ('': none)")
+    ap.add_argument("--mesh-seeds", type=int, default=1, help="mapping seeds of the mesh cut (ratios: their mean)")
     ap.add_argument("--render", action="store_true", help="print the Markdown report of --out and stop")
     ap.add_argument("--mesh-only", action="store_true", help="only the mesh cut, into the sequences' records")
     args = ap.parse_args()
@@ -354,7 +384,7 @@ def main() -> None:
         print(markdown(json.loads(args.out.read_text())))
         return
     if args.mesh_only:
-        remesh(args.seqs.split(","), args.work, args.out, args.mesh_frames)
+        remesh(args.seqs.split(","), args.work, args.out, args.mesh_frames, args.mesh_seeds)
         return
     args.work.mkdir(parents=True, exist_ok=True)
     seqs = args.seqs.split(",")
@@ -365,7 +395,7 @@ def main() -> None:
     for seq in seqs:
         record = {**run_sequence(seq, args.work, args.frames), "git": git_info()}
         if args.mesh_frames:
-            record["mesh"] = mesh_figures(seq, args.work, args.mesh_frames)
+            record["mesh"] = mesh_figures(seq, args.work, args.mesh_frames, args.mesh_seeds)
         others = [r for r in doc["records"] if r["seq"] != seq]
         doc["records"] = sorted([*others, record], key=lambda r: r["seq"])
         write_json(args.out, doc)

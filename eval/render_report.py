@@ -46,9 +46,13 @@ from provenance import machine_of, provenance_lines  # noqa: E402  (eval/ is on 
 # -- provenance ---------------------------------------------------------------------------------------------
 
 
+SUBSET_OPTIONS = ("--cells", "--mesh-cells", "--mesh-seeds")  # what an `--update` run chose for its cells
+
+
 def benchmark_command(doc: dict) -> str:
     """The command that reproduces the whole results file: a file grown with `--update` runs (some cells
-    at a time) is reproduced by the same command without `--cells` and `--update`."""
+    at a time, some meshes over several mapping seeds, which each mesh row says) is reproduced by the
+    same command without `--update` and the options that chose those cells and seeds."""
     words = shlex.split(doc.get("command", ""))
     if "--update" not in words:
         return doc.get("command", "")
@@ -57,9 +61,9 @@ def benchmark_command(doc: dict) -> str:
     for w in words:
         if skip:
             skip = False
-        elif w == "--cells":
+        elif w in SUBSET_OPTIONS:
             skip = True
-        elif w != "--update" and not w.startswith("--cells="):
+        elif w != "--update" and not w.startswith(tuple(f"{o}=" for o in SUBSET_OPTIONS)):
             out.append(w)
     return shlex.join(out)
 
