@@ -3,21 +3,18 @@
 from __future__ import annotations
 
 import numpy as np
-import torch
 
 from nfslam.geometry.crop import range_mask
-from nfslam.geometry.voxel import voxel_downsample
 
 
 def downsampled(points: np.ndarray, voxel_size: float, max_range: float) -> np.ndarray:
-    """(M, 3) float32: `points` within `max_range` of the sensor, the mean of each `voxel_size` voxel's
-    points (as Open3D's `voxel_down_sample`, through the project's batched `geometry.voxel_downsample`:
-    a run imports Open3D, 0.4–0.7 s, only when a loop candidate is registered)."""
+    """(M, 3) float32: `points` within `max_range` of the sensor, one per `voxel_size` voxel (Open3D)."""
+    import open3d as o3d  # heavy; imported where a run needs it
+
     points = np.asarray(points, dtype=np.float64)[:, :3]
     near = points[range_mask(points, 0.0, max_range)]
-    if len(near) == 0:
-        return np.zeros((0, 3), dtype=np.float32)
-    return voxel_downsample(torch.from_numpy(near), voxel_size).numpy().astype(np.float32)
+    cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(near)).voxel_down_sample(voxel_size)
+    return np.asarray(cloud.points, dtype=np.float32)
 
 
 class KeyframeStore:

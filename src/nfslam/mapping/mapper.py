@@ -84,25 +84,21 @@ class _LevelData:
     found: torch.Tensor  # (S,) float mask: allocated at this level
 
 
-_WARM: set[str] = set()  # one-time costs paid (module names)
+_WARM: set[str] = set()  # device types whose one-time costs are paid
 
 
-def _warm_up(normals: bool) -> None:
+def _warm_up(device: torch.device) -> None:
     """Pay the process' one-time cost of mapping when the mapper is built, not in the first frame.
 
-    The first KD-tree imports SciPy's spatial package (0.25 s where the pose reader has not yet) and, with
-    normals, Open3D (0.4–0.9 s): most of the first frame's mapping time on KITTI otherwise, which then
-    read as a slow frame in `timings.csv` and the fps. (`FrameAdam` is the reason no compiler stack is
-    imported: see `nfslam.mapping.frame_adam`.) Cached after the first call.
+    The first KD-tree imports Open3D (0.6–0.9 s on this machine): most of the first frame's mapping time
+    on KITTI otherwise, which then read as a slow frame in `timings.csv` and the fps. (`FrameAdam` is the
+    reason no compiler stack is imported: see `nfslam.mapping.frame_adam`.) Cached after the first call.
     """
-    if "scipy.spatial" not in _WARM:
-        import scipy.spatial  # noqa: F401  (the nearest-point targets' KD-tree)
+    if device.type in _WARM:
+        return
+    import open3d  # noqa: F401  (the nearest-neighbour targets' KD-tree)
 
-        _WARM.add("scipy.spatial")
-    if normals and "open3d" not in _WARM:
-        import open3d  # noqa: F401  (normal estimation)
-
-        _WARM.add("open3d")
+    _WARM.add(device.type)
 
 
 class Mapper:
@@ -136,7 +132,7 @@ class Mapper:
         self._cpu_gen.manual_seed(options.seed + 1)
         self._sem_gen = torch.Generator()  # semantic batches: the geometry's random stream stays untouched
         self._sem_gen.manual_seed(options.seed + 2)
-        _warm_up(options.target == "plane" or bool(options.normal_samples))
+        _warm_up(self.device)
 
     # -- the per-frame step --------------------------------------------------------------------------------
     def update(

@@ -103,35 +103,31 @@ def sample_rays(
 
 
 class NearestPoints:
-    """Distance to the closest point of a cloud: SciPy's batched, multi-threaded KD-tree (`cKDTree`).
+    """Distance to the closest point of a cloud: Open3D's batched, multi-threaded KD-tree (CPU).
 
-    Built once per scan; queries come in as one array, so there is no Python loop per point. SciPy's tree
-    answers these queries as fast as Open3D's (23 ms for 49 k queries into 18 k points, 2 cores) and is
-    imported with the pose files' reader already, where Open3D's import costs a run 0.4–0.7 s; Open3D is
-    imported only where normals are estimated.
+    Built once per scan; queries come in as one array, so there is no Python loop per point.
     With `normals_k` > 0 the distance is measured to the closest point's tangent plane (normals from its
-    `normals_k` nearest neighbours, Open3D's estimate) within `disc_radius` of it, and to the point itself
-    beyond: LiDAR points are sparse across scan lines, so the distance to the nearest *point* from just
-    above a grazingly seen road is mostly the gap to the next scan line, not the height above the road.
+    `normals_k` nearest neighbours) within `disc_radius` of it, and to the point itself beyond: LiDAR
+    points are sparse across scan lines, so the distance to the nearest *point* from just above a
+    grazingly seen road is mostly the gap to the next scan line, not the height above the road.
     """
 
     def __init__(self, cloud: np.ndarray, normals_k: int = 0, disc_radius: float = 0.0, plane: bool = True) -> None:
-        from scipy.spatial import cKDTree
+        import open3d as o3d
 
+        self._o3d = o3d
         self.size = int(len(cloud))
         self.cloud = np.ascontiguousarray(cloud, np.float32)
         self.disc_radius = float(disc_radius)
         self.plane = bool(plane)  # False: normals only for `normals_at`, distances to the points
         self.normals: np.ndarray | None = None
+        tensor = o3d.core.Tensor(self.cloud)
         if normals_k > 0 and self.size >= 3:
-            self.normals = estimate_normals(self.cloud, int(normals_k))
-        self._tree = cKDTree(self.cloud)
-        self._workers = max(1, torch.get_num_threads())  # as many as torch's kernels use (`--threads`)
-
-    def _nearest(self, queries: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(index (Q,) int64, distance (Q,) float32) of each query's closest cloud point."""
-        dist, idx = self._tree.query(queries, k=1, workers=self._workers)
-        return idx, dist.astype(np.float32)
+            pcd = o3d.t.geometry.PointCloud(tensor)
+            pcd.estimate_normals(max_nn=int(normals_k))
+            self.normals = pcd.point.normals.numpy()
+        self._nns = o3d.core.nns.NearestNeighborSearch(tensor)
+        self._nns.knn_index()
 
     def normals_at(self, points: np.ndarray, origin: np.ndarray) -> np.ndarray:
         """(P, 3) float32 unit normal of each point's nearest cloud point, turned to face `origin` (3,)
@@ -139,8 +135,8 @@ class NearestPoints:
         if self.normals is None:
             raise ValueError("this cloud has no normals: build it with normals_k > 0")
         points = np.ascontiguousarray(points, np.float32)
-        idx, _ = self._nearest(points)
-        n = self.normals[idx]
+        idx, _ = self._nns.knn_search(self._o3d.core.Tensor(points), 1)
+        n = self.normals[idx.numpy()[:, 0]]
         flip = np.einsum("ij,ij->i", n, origin[None, :] - points) < 0
         return np.where(flip[:, None], -n, n).astype(np.float32)
 
@@ -149,23 +145,15 @@ class NearestPoints:
         if len(queries) == 0:
             return np.zeros(0, np.float32)
         queries = np.ascontiguousarray(queries, np.float32)
-        i, dist = self._nearest(queries)
+        idx, d2 = self._nns.knn_search(self._o3d.core.Tensor(queries), 1)
+        dist = np.sqrt(d2.numpy()[:, 0])
         if self.normals is None or not self.plane:
             return dist
+        i = idx.numpy()[:, 0]
         plane = np.abs(np.einsum("ij,ij->i", queries - self.cloud[i], self.normals[i]))
         # Distance to a disc of radius r around the nearest point: the plane distance near it, growing
         # towards the point distance farther away (continuous; never more than the point distance).
         return np.maximum(plane, dist - self.disc_radius).astype(np.float32)
-
-
-def estimate_normals(cloud: np.ndarray, neighbours: int) -> np.ndarray:
-    """(N, 3) float32 unit normals of a (N, 3) float32 cloud from each point's `neighbours` nearest
-    (Open3D's covariance estimate; the sign is arbitrary)."""
-    import open3d as o3d
-
-    pcd = o3d.t.geometry.PointCloud(o3d.core.Tensor(cloud))
-    pcd.estimate_normals(max_nn=neighbours)
-    return pcd.point.normals.numpy()
 
 
 def signed_targets(
