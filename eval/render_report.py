@@ -300,6 +300,7 @@ def rows_sequences(docs: dict[str, dict]) -> list[tuple[str, str, str, str]]:
             f"{r['seq']} frames {m['frames']}: C-L1 {100 * m['own']['chamfer_l1']:.1f} vs "
             f"{100 * m['gt']['chamfer_l1']:.1f} cm (×{m['c_l1_ratio']:.2f}), F-score {m['own']['fscore']:.1f} vs "
             f"{m['gt']['fscore']:.1f} % (×{m['f_ratio']:.2f})"
+            + (f", means of {len(m['seeds'])} mapping seeds" if "seeds" in m else "")
         )
     what = "simulated KITTI sequences: mesh from nfslam's poses vs from ground-truth poses"
     rows += folded(what, meshes, machine, [r["mesh"].get("command", command(r)) for r in cuts])
