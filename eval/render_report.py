@@ -248,10 +248,23 @@ def rows_motion(docs: dict[str, dict]) -> list[tuple[str, str, str, str]]:
         f = [m["f_ratio"] for m in meshes]
         result += (
             f"; on {len(meshes)} of them the mesh from nfslam's poses scores C-L1 ×{min(c_l1):.2f}–{max(c_l1):.2f} "
-            f"and F ×{min(f):.2f}–{max(f):.2f} of the mesh from ground-truth poses"
+            f"and F ×{min(f):.2f}–{max(f):.2f} of the mesh from ground-truth poses{seeds_note(meshes)}"
         )
     what = "motion robustness: yaw rate, speed, vibration, grade, skipped scans, gaps, motion distortion"
     return [(what, result, machine_of(doc), f"`{benchmark_command(doc)}`")]
+
+
+def seeds_note(meshes: list[dict]) -> str:
+    """What the mesh figures are over: ", means of N mapping seeds" where each of `meshes` is such a mean
+    (`bench_sequences.mesh_pair`), a count of those that are where only some are, nothing for single draws
+    (a 10 % bound read on one draw means less than on a mean, so the row says which it is)."""
+    counts = [len(m["seeds"]) for m in meshes if "seeds" in m]
+    if not counts:
+        return ""
+    seeds = f"{min(counts)}" if min(counts) == max(counts) else f"{min(counts)}–{max(counts)}"
+    if len(counts) == len(meshes):
+        return f", means of {seeds} mapping seeds"
+    return f" ({len(counts)} of the {len(meshes)} means of {seeds} mapping seeds, the others one draw)"
 
 
 def distance(metres: float) -> str:
@@ -299,8 +312,7 @@ def rows_sequences(docs: dict[str, dict]) -> list[tuple[str, str, str, str]]:
         meshes.append(
             f"{r['seq']} frames {m['frames']}: C-L1 {100 * m['own']['chamfer_l1']:.1f} vs "
             f"{100 * m['gt']['chamfer_l1']:.1f} cm (×{m['c_l1_ratio']:.2f}), F-score {m['own']['fscore']:.1f} vs "
-            f"{m['gt']['fscore']:.1f} % (×{m['f_ratio']:.2f})"
-            + (f", means of {len(m['seeds'])} mapping seeds" if "seeds" in m else "")
+            f"{m['gt']['fscore']:.1f} % (×{m['f_ratio']:.2f})" + seeds_note([m])
         )
     what = "simulated KITTI sequences: mesh from nfslam's poses vs from ground-truth poses"
     rows += folded(what, meshes, machine, [r["mesh"].get("command", command(r)) for r in cuts])

@@ -362,3 +362,11 @@ def test_a_baseline_variant_is_a_ratio_in_the_headline_not_the_preset(tmp_path):
     kitti = headline_rows(readme)[0]
     assert "nfslam 2.50 fps" in kitti and "1.25× the fps of 1a2b3c4 in the same runs" in kitti
     assert "| kitti at 1a2b3c4 | 3 | 2.00 |" in report
+
+
+def test_mesh_rows_say_which_figures_are_means_over_seeds():
+    one = {"c_l1_ratio": 1.05, "f_ratio": 0.97}
+    mean = {**one, "seeds": [dict(one, seed=s) for s in range(3)]}
+    assert render_report.seeds_note([one, one]) == ""
+    assert render_report.seeds_note([mean, mean]) == ", means of 3 mapping seeds"
+    assert render_report.seeds_note([mean, one]) == " (1 of the 2 means of 3 mapping seeds, the others one draw)"
