@@ -2,7 +2,7 @@
 
     python eval/bench_sequences.py [--seqs 03,07,05,00] [--work /tmp/bench_sequences]
                                    [--out eval/results/sequences.json] [--frames A:B] [--render]
-                                   [--mesh-only] [--mesh-frames A:B] [--mesh-seeds N]
+                                   [--mesh-only] [--mesh-frames A:B] [--mesh-seeds N] [--mesh-full]
 
 Each sequence is simulated along its official ground-truth trajectory (`../shared/data/kitti_gt_poses/SS.txt`;
 00: `../shared/data/kitti00_trajectories/KITTI_00_gt.txt`) with `nfslam simulate OUT --trajectory FILE`:
@@ -23,6 +23,8 @@ results file, under `eval/figures/`. `--render` prints the Markdown report of th
 `--mesh-only` measures the own- vs gt-pose mesh cut of the named sequences alone, into their existing
 records (the mesh row names its own commit and command). `--mesh-seeds N` makes each mesh pair with mapping
 seeds 0..N-1 and reports the mean of their ratios, each seed's beside it (one draw spreads ±10 %).
+`--mesh-only --mesh-full` makes the pair over the whole sequence instead, into the record's `mesh_full` (its
+cut's figures stay): no alignment over a whole route, so what the map pays for the trajectory's drift.
 
 Simulations and runs are cached under `--work` (a completed run is not redone). Run it alone: the fps
 figures are only as good as the machine's idleness.
@@ -326,11 +328,9 @@ def markdown(doc: dict) -> str:
     ]
     lines += ["| sequence | frames | C-L1 own cm | C-L1 gt poses cm | ratio | F own | F gt poses | ratio | commit |",
               "|---|---|---:|---:|---:|---:|---:|---:|---|"]  # fmt: skip
-    for r in doc.get("records", []):
-        if "mesh" in r:
-            m = r["mesh"]
-            commit = m.get("git", r.get("git", {})).get("commit", "?")[:7]
-            lines.append(f"| {r['seq']} | {m['frames']} | {mesh_cells(m)} | `{commit}` |")
+    for r, m in ((r, r[key]) for r in doc.get("records", []) for key in MESH_RECORDS if key in r):
+        commit = m.get("git", r.get("git", {})).get("commit", "?")[:7]
+        lines.append(f"| {r['seq']} | {m['frames']} | {mesh_cells(m)} | `{commit}` |")
     lines += ["", "![map memory](../figures/sequences_memory.png) ![time per frame](../figures/sequences_time.png)", ""]
     return "\n".join(lines)
 
@@ -351,19 +351,26 @@ def ratio_text(m: dict, key: str) -> str:
     return f"{m[key]:.2f} ({' / '.join(f'{p[key]:.2f}' for p in m['seeds'])}; {len(m['seeds'])} seeds)"
 
 
-def remesh(seqs: list[str], work: Path, out: Path, frames: str, seeds: int = 1) -> None:
+MESH_RECORDS = ("mesh", "mesh_full")  # a record's mesh pairs: on the cut, over the whole sequence
+
+
+def remesh(seqs: list[str], work: Path, out: Path, frames: str, seeds: int = 1, full: bool = False) -> None:
     """The own- vs gt-pose mesh cut of `seqs` (measured on this commit, which the mesh row names) into their
-    records in `out`, which keep their full runs' figures: the cut costs minutes, a full run hours."""
+    records in `out`, which keep their full runs' figures: the cut costs minutes, a full run hours. With
+    `full`, the pair over each whole sequence instead (`mesh_full`; the cut's `mesh` stays)."""
     doc = json.loads(out.read_text())
     records = {r["seq"]: r for r in doc["records"]}
     for seq in seqs:
         if seq not in records:
             raise SystemExit(f"{out}: no record of sequence {seq} to add a mesh to (run the benchmark on it first)")
-        command = f"python eval/bench_sequences.py --seqs {seq} --mesh-only --mesh-frames {frames}"
+        command = f"python eval/bench_sequences.py --seqs {seq} --mesh-only"
+        command += " --mesh-full" if full else f" --mesh-frames {frames}"
         command += f" --mesh-seeds {seeds}" if seeds > 1 else ""
-        records[seq]["mesh"] = {**mesh_figures(seq, work, frames, seeds), "git": git_info(), "command": command}
-        m = records[seq]["mesh"]
-        print(f"{seq} {frames}: C-L1 x{m['c_l1_ratio']:.2f}, F x{m['f_ratio']:.2f}", flush=True)
+        cut = f"0:{records[seq]['frames']}" if full else frames
+        key = MESH_RECORDS[1] if full else MESH_RECORDS[0]
+        records[seq][key] = {**mesh_figures(seq, work, cut, seeds), "git": git_info(), "command": command}
+        m = records[seq][key]
+        print(f"{seq} {cut}: C-L1 x{m['c_l1_ratio']:.2f}, F x{m['f_ratio']:.2f}", flush=True)
         write_json(out, doc)
     out.with_suffix(".md").write_text(markdown(doc))
     print(markdown(doc))
@@ -379,12 +386,13 @@ def main() -> None:
     ap.add_argument("--mesh-seeds", type=int, default=1, help="mapping seeds of the mesh cut (ratios: their mean)")
     ap.add_argument("--render", action="store_true", help="print the Markdown report of --out and stop")
     ap.add_argument("--mesh-only", action="store_true", help="only the mesh cut, into the sequences' records")
+    ap.add_argument("--mesh-full", action="store_true", help="with --mesh-only: the mesh pair over each whole sequence")
     args = ap.parse_args()
     if args.render:
         print(markdown(json.loads(args.out.read_text())))
         return
     if args.mesh_only:
-        remesh(args.seqs.split(","), args.work, args.out, args.mesh_frames, args.mesh_seeds)
+        remesh(args.seqs.split(","), args.work, args.out, args.mesh_frames, args.mesh_seeds, args.mesh_full)
         return
     args.work.mkdir(parents=True, exist_ok=True)
     seqs = args.seqs.split(",")

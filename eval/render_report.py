@@ -305,17 +305,17 @@ def rows_sequences(docs: dict[str, dict]) -> list[tuple[str, str, str, str]]:
     rows = folded(
         "simulated KITTI sequences along their real trajectories", runs, machine, [command(r) for r in records]
     )
-    cuts = [r for r in records if "mesh" in r]
+    pairs = [(r, r[key]) for r in records for key in ("mesh", "mesh_full") if key in r]  # cut, whole sequence
     meshes = []
-    for r in cuts:
-        m = r["mesh"]
+    for r, m in pairs:
+        span = f"frames {m['frames']}" + (" (the whole sequence)" if m is r.get("mesh_full") else "")
         meshes.append(
-            f"{r['seq']} frames {m['frames']}: C-L1 {100 * m['own']['chamfer_l1']:.1f} vs "
+            f"{r['seq']} {span}: C-L1 {100 * m['own']['chamfer_l1']:.1f} vs "
             f"{100 * m['gt']['chamfer_l1']:.1f} cm (×{m['c_l1_ratio']:.2f}), F-score {m['own']['fscore']:.1f} vs "
             f"{m['gt']['fscore']:.1f} % (×{m['f_ratio']:.2f})" + seeds_note([m])
         )
     what = "simulated KITTI sequences: mesh from nfslam's poses vs from ground-truth poses"
-    rows += folded(what, meshes, machine, [r["mesh"].get("command", command(r)) for r in cuts])
+    rows += folded(what, meshes, machine, [m.get("command", command(r)) for r, m in pairs])
     return rows
 
 

@@ -370,3 +370,25 @@ def test_mesh_rows_say_which_figures_are_means_over_seeds():
     assert render_report.seeds_note([one, one]) == ""
     assert render_report.seeds_note([mean, mean]) == ", means of 3 mapping seeds"
     assert render_report.seeds_note([mean, one]) == " (1 of the 2 means of 3 mapping seeds, the others one draw)"
+
+
+def test_a_whole_sequence_mesh_pair_gets_its_own_entry_beside_the_cut(tmp_path):
+    write_results(tmp_path / "results")
+    path = tmp_path / "results" / "sequences.json"
+    doc = json.loads(path.read_text())
+    doc["records"][0]["mesh_full"] = {
+        "frames": "0:1101",
+        "own": {"chamfer_l1": 0.2136, "fscore": 35.01},
+        "gt": {"chamfer_l1": 0.0738, "fscore": 79.27},
+        "c_l1_ratio": 2.894, "f_ratio": 0.4417,
+        "command": "python eval/bench_sequences.py --seqs 07 --mesh-only --mesh-full",
+    }  # fmt: skip
+    path.write_text(json.dumps(doc))
+    readme, report = render_report.render(tmp_path / "results", README)
+    mesh = headline_rows(readme)[3]
+    cut, full = mesh.split(" | ")[1].split("<br>")
+    assert cut.startswith("07 frames 0:200: C-L1 4.6 vs 4.0 cm (×1.14)")
+    assert full.startswith("07 frames 0:1101 (the whole sequence): C-L1 21.4 vs 7.4 cm (×2.89)")
+    assert "F-score 35.0 vs 79.3 % (×0.44)" in full
+    assert "`python eval/bench_sequences.py --seqs 07 --mesh-only --mesh-full`" in mesh
+    assert "| 07 | 0:200 |" in report and "| 07 | 0:1101 | 21.4 | 7.4 | 2.89 | 35.0 | 79.3 | 0.44 |" in report

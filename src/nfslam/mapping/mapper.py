@@ -84,21 +84,15 @@ class _LevelData:
     found: torch.Tensor  # (S,) float mask: allocated at this level
 
 
-_WARM: set[str] = set()  # device types whose one-time costs are paid
-
-
-def _warm_up(device: torch.device) -> None:
+def _warm_up() -> None:
     """Pay the process' one-time cost of mapping when the mapper is built, not in the first frame.
 
-    The first KD-tree imports Open3D (0.6–0.9 s on this machine): most of the first frame's mapping time
-    on KITTI otherwise, which then read as a slow frame in `timings.csv` and the fps. (`FrameAdam` is the
-    reason no compiler stack is imported: see `nfslam.mapping.frame_adam`.) Cached after the first call.
+    The first KD-tree imports Open3D (0.4–0.9 s on this machine, as its speed varies): most of the first
+    frame's mapping time on KITTI otherwise, which then read as a slow frame in `timings.csv` and the fps.
+    (`FrameAdam` is the reason no compiler stack is imported: see `nfslam.mapping.frame_adam`.) Python
+    caches the import, so a second mapper pays nothing.
     """
-    if device.type in _WARM:
-        return
     import open3d  # noqa: F401  (the nearest-neighbour targets' KD-tree)
-
-    _WARM.add(device.type)
 
 
 class Mapper:
@@ -132,7 +126,7 @@ class Mapper:
         self._cpu_gen.manual_seed(options.seed + 1)
         self._sem_gen = torch.Generator()  # semantic batches: the geometry's random stream stays untouched
         self._sem_gen.manual_seed(options.seed + 2)
-        _warm_up(self.device)
+        _warm_up()
 
     # -- the per-frame step --------------------------------------------------------------------------------
     def update(
