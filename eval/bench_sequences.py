@@ -368,8 +368,7 @@ def remesh(seqs: list[str], work: Path, out: Path, frames: str, seeds: int = 1, 
         command += f" --mesh-seeds {seeds}" if seeds > 1 else ""
         cut = f"0:{records[seq]['frames']}" if full else frames
         key = MESH_RECORDS[1] if full else MESH_RECORDS[0]
-        records[seq][key] = {**mesh_figures(seq, work, cut, seeds), "git": git_info(), "command": command}
-        m = records[seq][key]
+        m = records[seq][key] = {**mesh_figures(seq, work, cut, seeds), "git": git_info(), "command": command}
         print(f"{seq} {cut}: C-L1 x{m['c_l1_ratio']:.2f}, F x{m['f_ratio']:.2f}", flush=True)
         write_json(out, doc)
     out.with_suffix(".md").write_text(markdown(doc))

@@ -305,17 +305,19 @@ def rows_sequences(docs: dict[str, dict]) -> list[tuple[str, str, str, str]]:
     rows = folded(
         "simulated KITTI sequences along their real trajectories", runs, machine, [command(r) for r in records]
     )
-    pairs = [(r, r[key]) for r in records for key in ("mesh", "mesh_full") if key in r]  # cut, whole sequence
+    from bench_sequences import MESH_RECORDS  # a record's mesh pairs: on the cut, over the whole sequence
+
+    pairs = [(r, r[key], key) for r in records for key in MESH_RECORDS if key in r]
     meshes = []
-    for r, m in pairs:
-        span = f"frames {m['frames']}" + (" (the whole sequence)" if m is r.get("mesh_full") else "")
+    for r, m, key in pairs:
+        span = f"frames {m['frames']}" + (" (the whole sequence)" if key == "mesh_full" else "")
         meshes.append(
             f"{r['seq']} {span}: C-L1 {100 * m['own']['chamfer_l1']:.1f} vs "
             f"{100 * m['gt']['chamfer_l1']:.1f} cm (×{m['c_l1_ratio']:.2f}), F-score {m['own']['fscore']:.1f} vs "
             f"{m['gt']['fscore']:.1f} % (×{m['f_ratio']:.2f})" + seeds_note([m])
         )
     what = "simulated KITTI sequences: mesh from nfslam's poses vs from ground-truth poses"
-    rows += folded(what, meshes, machine, [m.get("command", command(r)) for r, m in pairs])
+    rows += folded(what, meshes, machine, [m.get("command", command(r)) for r, m, _ in pairs])
     return rows
 
 

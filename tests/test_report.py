@@ -35,6 +35,18 @@ def motion_cell(name: str, verdict: str, nf: float, kiss: float) -> dict:
     }  # fmt: skip
 
 
+def sequence_mesh(frames: str, own: tuple[float, float], gt: tuple[float, float], command: str) -> dict:
+    """A sequence record's mesh pair as `bench_sequences.mesh_pair` writes it, from (C-L1 m, F %) of the
+    own- and the gt-pose mesh; the ratios follow from them."""
+    return {
+        "frames": frames,
+        "own": {"chamfer_l1": own[0], "fscore": own[1]},
+        "gt": {"chamfer_l1": gt[0], "fscore": gt[1]},
+        "c_l1_ratio": own[0] / gt[0], "f_ratio": own[1] / gt[1],
+        "command": command,
+    }  # fmt: skip
+
+
 MOTION_MESH = {
     "frames": "0:25:1", "own": {"chamfer_l1": 0.0912, "fscore": 61.23}, "gt": {"chamfer_l1": 0.0876, "fscore": 62.5},
     "c_l1_ratio": 1.0411, "f_ratio": 0.9797,
@@ -72,13 +84,10 @@ def write_results(folder: Path) -> None:
             "map_mib_per_100m": 46.28,
         },
         "revisits": [],
-        "mesh": {
-            "frames": "0:200",
-            "own": {"chamfer_l1": 0.0456, "fscore": 87.65},
-            "gt": {"chamfer_l1": 0.0400, "fscore": 90.12},
-            "c_l1_ratio": 1.14, "f_ratio": 0.9726,
-            "command": "python eval/bench_sequences.py --seqs 07 --mesh-only --mesh-frames 0:200",
-        },
+        "mesh": sequence_mesh(
+            "0:200", (0.0456, 87.65), (0.0400, 90.12),
+            "python eval/bench_sequences.py --seqs 07 --mesh-only --mesh-frames 0:200",
+        ),
     }  # fmt: skip
     sequences = {
         "benchmark": "sequences", "git": {"commit": "0123abcd"}, "date": "2030-01-03T00:00:00+00:00",
@@ -376,13 +385,9 @@ def test_a_whole_sequence_mesh_pair_gets_its_own_entry_beside_the_cut(tmp_path):
     write_results(tmp_path / "results")
     path = tmp_path / "results" / "sequences.json"
     doc = json.loads(path.read_text())
-    doc["records"][0]["mesh_full"] = {
-        "frames": "0:1101",
-        "own": {"chamfer_l1": 0.2136, "fscore": 35.01},
-        "gt": {"chamfer_l1": 0.0738, "fscore": 79.27},
-        "c_l1_ratio": 2.894, "f_ratio": 0.4417,
-        "command": "python eval/bench_sequences.py --seqs 07 --mesh-only --mesh-full",
-    }  # fmt: skip
+    doc["records"][0]["mesh_full"] = sequence_mesh(
+        "0:1101", (0.2136, 35.01), (0.0738, 79.27), "python eval/bench_sequences.py --seqs 07 --mesh-only --mesh-full"
+    )
     path.write_text(json.dumps(doc))
     readme, report = render_report.render(tmp_path / "results", README)
     mesh = headline_rows(readme)[3]
