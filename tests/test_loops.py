@@ -104,6 +104,30 @@ def test_the_pose_graph_closes_a_square_and_drops_a_wrong_loop() -> None:
     np.testing.assert_allclose(with_wrong, corrected, atol=1e-3)
 
 
+def test_the_first_pose_stays_where_it_is_after_a_loop_closes() -> None:
+    """The square again, its odometry also pitching 0.1° and rolling 0.05° too much per step (the attitude
+    drift that shows as height): after the loops close, the first pose is exactly the odometry's, as the
+    map's world frame is the first scan's, and the last pose's height error is mostly gone. Under GNC's
+    Levenberg–Marquardt the prior on the first node alone let it move 0.2 m on simulated KITTI 07."""
+    from scipy.spatial.transform import Rotation
+
+    truth = _square()
+    bias = np.eye(4)
+    bias[:3, :3] = Rotation.from_euler("xyz", [0.05, 0.1, 0.05], degrees=True).as_matrix()
+    steps = np.linalg.inv(truth[:-1]) @ truth[1:]
+    odometry = [np.eye(4)]
+    for step in steps:
+        odometry.append(odometry[-1] @ step @ bias)
+    odometry = np.stack(odometry)
+    loops = [LoopConstraint(place=k, node=39 - k, relative=np.linalg.inv(truth[k]) @ truth[39 - k]) for k in (0, 1)]
+    corrected, weights = optimise(odometry, loops, odometry, LoopOptions())
+    assert weights.tolist() == [1.0, 1.0]
+    np.testing.assert_allclose(corrected[0], odometry[0], atol=1e-9)
+    height = np.abs(odometry[:, 2, 3] - truth[:, 2, 3])
+    assert height[-1] > 0.25  # the drift the loops correct
+    assert abs(corrected[-1, 2, 3] - truth[-1, 2, 3]) < 0.2 * height[-1]
+
+
 def test_a_lap_closes_its_loop_and_the_trajectory_follows(lap: Path) -> None:
     seq = open_sequence("kitti", lap, "00")
     gt = np.asarray(seq.gt_poses)

@@ -73,4 +73,9 @@ def optimise(
     optimizer.setInlierCostThresholdsAtProbability(float(options.inlier_probability))
     result = optimizer.optimize()
     poses = np.stack([result.atPose3(i).matrix() for i in range(len(initial))])
+    # The graph's relative factors leave a global motion free, which the prior on the first node should
+    # take; under GNC's Levenberg–Marquardt it did not hold (simulated 07: the first pose moved 0.20 m and
+    # 0.14°, and every pose with it). Moving the optimum back so that the first node is where it was
+    # changes no factor's error and keeps the world frame the first scan's, as the map's is.
+    poses = orthonormal((initial[0] @ np.linalg.inv(poses[0]))[None] @ poses)
     return poses, np.asarray(optimizer.getWeights())[len(odometry) :]
