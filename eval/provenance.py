@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import json
 import os
+import shlex
 import subprocess
 import sys
 from datetime import datetime, timezone
@@ -44,7 +45,7 @@ def write_json(path: Path, doc: dict) -> None:
 
 def command() -> str:
     """The command line that ran this process, as a user would type it again."""
-    return " ".join([Path(sys.executable).name, *sys.argv])
+    return " ".join([Path(sys.executable).name, *(shlex.quote(a) for a in sys.argv)])
 
 
 def header(benchmark: str, device: str = "cpu") -> dict:

@@ -87,6 +87,38 @@ def test_large_mesh_is_sampled_in_pieces_at_full_density(tmp_path: Path) -> None
     assert any("pieces" in note for note in pieces.notes) and not whole.notes
 
 
+def test_tiled_scoring_gives_the_figures_of_the_whole_map(tmp_path: Path) -> None:
+    """A 3 m box on a 6 m floor against a prediction tilted, shifted, missing a corner of the floor and with
+    an outlier cluster, scored once in memory and once in 0.5 m tiles (a halo of 0.3 m): every figure and
+    every point count agrees, so no voxel is split or doubled at a tile face and no distance near one is
+    lost. Without the halo the floor's points along each face would find their match only on their side."""
+    from nfslam.evaluation.mesh_metrics import evaluate_points, evaluate_tiled, load_geometry
+
+    floor = o3d.geometry.TriangleMesh.create_box(6.0, 6.0, 0.01).translate((-3.0, -3.0, -0.01))
+    box = o3d.geometry.TriangleMesh.create_box(3.0, 3.0, 3.0).translate((-1.5, -1.5, 0.0))
+    gt = _write(tmp_path / "gt.ply", floor + box)
+    rng = np.random.default_rng(3)
+    o3d.utility.random.seed(5)
+    points = np.asarray((floor + box).sample_points_uniformly(400_000).points)
+    points = points[~((points[:, 0] > 1.6) & (points[:, 1] > 1.6))]  # a corner of the floor is missing
+    tilt = o3d.geometry.get_rotation_matrix_from_xyz((0.01, -0.02, 0.03))
+    points = points @ tilt.T + (0.02, -0.01, 0.03) + rng.normal(0.0, 0.01, points.shape)
+    outliers = rng.uniform(-0.1, 0.1, (500, 3)) + (2.2, -2.2, 1.5)  # 0.6 m and more from the box and floor
+    points = np.vstack((points, outliers, outliers + (0.0, 0.0, 3.5)))  # the second cluster is cropped
+    pred = tmp_path / "pred.ply"
+    o3d.io.write_point_cloud(str(pred), o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points)))
+
+    options = MeshEvalOptions(comp_trunc=0.3, crop_margin=0.5, tile_size=0.5, sample_points=300_000)
+    g_gt, g_pred = load_geometry(gt, options), load_geometry(pred, options, seed_offset=1)
+    whole, d_whole, _ = evaluate_points(g_pred.points, g_gt, options)
+    tiled, d_tiled, xyz = evaluate_tiled(g_pred, g_gt, options)
+    assert int(tiled.pop("tiles").split()[0]) > 400 and len(d_tiled) == len(xyz) == tiled["pred_points"]
+    assert whole["ignored"] >= 300 and whole["cropped"] == 500 and 0 < whole["recall"] < 100  # all figures work
+    for name, value in whole.items():
+        assert tiled[name] == pytest.approx(value, rel=1e-6, abs=1e-6), name
+    assert np.sort(d_tiled[d_tiled <= 0.3]) == pytest.approx(np.sort(d_whole[d_whole <= 0.3]), abs=1e-5)
+
+
 def test_prediction_missing_half(tmp_path: Path) -> None:
     """GT 10 m × 2 m, prediction only its first 5 m: GT points beyond lie (x − 5) m away, clamped at 2 m, so
     completeness ≈ ½·0 + ½·(∫₀² x dx + 3·2)/5 = 0.8 m and recall ≈ ½ + ½·0.1/5 = 51 %."""

@@ -163,7 +163,8 @@ def _evaluate(job: MeshJob, context: _Context) -> MeshEvaluation:
     key = job.gt.resolve() if job.gt.exists() else job.gt
     if key not in context.geometries:
         context.geometries[key] = load_geometry(job.gt, options)
-    result = evaluate_geometries(load_geometry(job.pred, options, seed_offset=1), context.geometries[key], options)
+    pred = load_geometry(job.pred, options, seed_offset=1)
+    result = evaluate_geometries(pred, context.geometries[key], options, keep_errors=request.save_errors is not None)
     for text in result.notes:
         context.note(f"{job.label}: {text}")
     if result.ignored:

@@ -5,7 +5,9 @@ Steps (every threshold an option, defaults as in SHINE-Mapping's MaiCity evaluat
 1. meshes are sampled uniformly (`sample_points_uniformly`, `sample_density` points per m², or exactly
    `sample_points`); point clouds are used as they are. A mesh that needs more than `max_points` samples
    is sampled in spatially sorted pieces of whole triangles, each voxel-down-sampled before the next is
-   drawn, so that memory stays bounded and the density is still the one asked for;
+   drawn, so that memory stays bounded and the density is still the one asked for. Such maps (and any
+   with more than `max_points` points) go through steps 2–7 in tiles of `tile_size` on disk
+   (`mesh_tiles`), with the same figures;
 2. the prediction is cropped to the ground truth's axis-aligned bounding box, enlarged by `crop_margin`
    on every axis (SHINE pads only z, by the voxel size; a margin on all axes is the same for real maps and
    lets analytic tests with flat ground truth work);
@@ -42,6 +44,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from nfslam.errors import InputError
+from nfslam.evaluation.mesh_tiles import TILE_SIZE, Distances, TileStore, score_tiles
 from nfslam.results import atomic_path
 
 if TYPE_CHECKING:
@@ -62,6 +65,10 @@ class MeshEvalOptions:
     sample_points: int | None = None  # exact count per mesh; overrides the density
     max_points: int = 10_000_000  # SHINE's fixed sample count, here the most points sampled at once
     seed: int = 0  # Open3D's sampler is random; fixed so that reruns give the same figures
+    # Maps with more points than `max_points` are scored in cubic tiles of this edge on disk (`mesh_tiles`),
+    # with the same figures: memory follows a tile, not the map (a whole sequence's ground truth is 10⁸
+    # points)
+    tile_size: float = TILE_SIZE
 
     def check(self) -> None:
         for name in ("acc_trunc", "comp_trunc", "threshold"):
@@ -73,6 +80,8 @@ class MeshEvalOptions:
             raise InputError(None, "sample-points must be positive")
         if self.max_points <= 0:
             raise InputError(None, "max-points must be positive")
+        if self.tile_size < max(self.acc_trunc, self.comp_trunc):
+            raise InputError(None, "the tile size must be at least acc-trunc and comp-trunc")
 
 
 @dataclass
@@ -85,17 +94,42 @@ class Geometry:
     vertices: int
     triangles: int
     area: float | None = None
+    # A map sampled in pieces is kept on disk in tiles instead of `points` (which is then empty)
+    tiles: TileStore | None = field(default=None, repr=False)
     # The ground truth's side of step 3, kept per voxel size: `eval-mesh` compares several runs with one
     # ground truth, which is down-sampled and handed to Open3D once (tens of millions of points for a town).
     _evaluated: dict[float, tuple[np.ndarray, np.ndarray, Any]] = field(default_factory=dict, repr=False)
+    _deduped: dict[tuple[float, float, float], TileStore] = field(default_factory=dict, repr=False)
+
+    @property
+    def count(self) -> int:
+        return self.tiles.count if self.tiles is not None else len(self.points)
+
+    def bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """The full point set's bounding box (the crop of step 2)."""
+        if self.tiles is not None:
+            return self.tiles.lo, self.tiles.hi
+        return self.points.min(axis=0), self.points.max(axis=0)
 
     def evaluated(self, voxel: float) -> tuple[np.ndarray, np.ndarray, Any]:
-        """(bounding-box minimum, maximum, Open3D cloud of the points down-sampled to `voxel`); the box is
-        the full point set's (the crop of step 2)."""
+        """(bounding-box minimum, maximum, Open3D cloud of the points down-sampled to `voxel`)."""
         if voxel not in self._evaluated:
-            lo, hi = self.points.min(axis=0), self.points.max(axis=0)
-            self._evaluated[voxel] = (lo, hi, _cloud(downsample(self.points, voxel)))
+            self._evaluated[voxel] = (*self.bounds(), _cloud(downsample(self.points, voxel)))
         return self._evaluated[voxel]
+
+    def raw_tiles(self, options: MeshEvalOptions) -> TileStore:
+        """The points in tiles, as sampled; an in-memory geometry is written out for a tiled comparison."""
+        if self.tiles is None or (self.tiles.consumed and len(self.points)):
+            self.tiles = TileStore(options.voxel, options.tile_size)
+            self.tiles.add(self.points)
+        return self.tiles
+
+    def deduped_tiles(self, options: MeshEvalOptions, margin: float) -> TileStore:
+        """The ground truth's side of step 3 in tiles with halos of `margin`, kept as `evaluated` is."""
+        key = (options.voxel, options.tile_size, margin)
+        if key not in self._deduped:  # consumed: the disk holds one copy of a map of 10⁸ points, not two
+            self._deduped[key] = self.raw_tiles(options).deduped(margin, consume=True)
+        return self._deduped[key]
 
 
 @dataclass
@@ -180,8 +214,11 @@ def sample_count(area: float, options: MeshEvalOptions) -> int:
     return int(max(1, math.ceil(area * options.sample_density)))
 
 
-def _sample_mesh(mesh: open3d.geometry.TriangleMesh, area: float, options: MeshEvalOptions, seed: int) -> np.ndarray:
-    """Uniform samples at the protocol's density, in pieces when they would not fit in `max_points`.
+def _sample_mesh(
+    mesh: open3d.geometry.TriangleMesh, area: float, options: MeshEvalOptions, seed: int
+) -> np.ndarray | TileStore:
+    """Uniform samples at the protocol's density; in pieces, written to tiles on disk, when they would not
+    fit in `max_points`.
 
     Why pieces: one capped sample of a large map thins it without saying so. The simulated town's ground
     truth (28,000 m²) got 357 points per m² from a 10 M cap, 5.3 cm apart, and that spacing added itself to
@@ -192,9 +229,24 @@ def _sample_mesh(mesh: open3d.geometry.TriangleMesh, area: float, options: MeshE
     import open3d as o3d
 
     total = sample_count(area, options)
-    if total <= options.max_points or options.sample_points is not None:
+    if not in_pieces(area, options):
         o3d.utility.random.seed(seed)
         return np.asarray(mesh.sample_points_uniformly(number_of_points=total).points)
+    store = TileStore(options.voxel, options.tile_size)
+    for piece in _sample_pieces(mesh, options, seed):
+        store.add(piece)
+    return store
+
+
+def in_pieces(area: float, options: MeshEvalOptions) -> bool:
+    """Whether a mesh of `area` m² is sampled in pieces (and then scored in tiles)."""
+    return options.sample_points is None and sample_count(area, options) > options.max_points
+
+
+def _sample_pieces(mesh: open3d.geometry.TriangleMesh, options: MeshEvalOptions, seed: int) -> Iterator[np.ndarray]:
+    """The pieces of `_sample_mesh`, each sampled and down-sampled to the protocol's voxel."""
+    import open3d as o3d
+
     vertices = np.asarray(mesh.vertices)
     triangles = np.asarray(mesh.triangles)
     corners = vertices[triangles]  # (T, 3, 3)
@@ -205,15 +257,13 @@ def _sample_mesh(mesh: open3d.geometry.TriangleMesh, area: float, options: MeshE
     before = np.cumsum(tri_area[order]) - tri_area[order]  # area ahead of each triangle in the order
     piece = (before // piece_area).astype(np.int64)
     bounds = np.flatnonzero(np.diff(piece)) + 1
-    parts = []
     for k, idx in enumerate(np.split(order, bounds)):
         count = int(math.ceil(float(tri_area[idx].sum()) * options.sample_density))
         if count == 0:
             continue
         sub = o3d.geometry.TriangleMesh(mesh.vertices, o3d.utility.Vector3iVector(triangles[idx]))
         o3d.utility.random.seed(seed + 7919 * (k + 1))
-        parts.append(downsample(np.asarray(sub.sample_points_uniformly(number_of_points=count).points), options.voxel))
-    return np.concatenate(parts)
+        yield downsample(np.asarray(sub.sample_points_uniformly(number_of_points=count).points), options.voxel)
 
 
 def downsample(points: np.ndarray, voxel: float) -> np.ndarray:
@@ -252,6 +302,8 @@ def load_geometry(path: Path, options: MeshEvalOptions, seed_offset: int = 0) ->
         if area <= 0:
             raise InputError(path, "mesh has zero surface area")
         points = _sample_mesh(mesh, area, options, options.seed + seed_offset)
+        if isinstance(points, TileStore):
+            return Geometry(path, "mesh", np.empty((0, 3)), len(mesh.vertices), len(mesh.triangles), area, points)
         return Geometry(path, "mesh", points, len(mesh.vertices), len(mesh.triangles), area)
     with _quiet_native_output():
         pcd = o3d.io.read_point_cloud(str(path))
@@ -273,8 +325,8 @@ def _cloud(points: np.ndarray) -> open3d.geometry.PointCloud:
 def evaluate_points(
     pred: np.ndarray, gt: Geometry, options: MeshEvalOptions | None = None
 ) -> tuple[dict[str, Any], np.ndarray, np.ndarray]:
-    """Steps 2–7 on the predicted points and the ground truth: (figures, per-point d_pred, the evaluated
-    predicted points)."""
+    """Steps 2–7 on the predicted points and the ground truth, all in memory: (figures, per-point d_pred,
+    the evaluated predicted points)."""
     o = options or MeshEvalOptions()
     lo, hi, gt_pcd = gt.evaluated(o.voxel)
     pred = np.asarray(pred, dtype=np.float64)
@@ -288,39 +340,53 @@ def evaluate_points(
 
     d_pred = np.asarray(pred_pcd.compute_point_cloud_distance(gt_pcd), dtype=np.float64)
     d_gt = np.asarray(gt_pcd.compute_point_cloud_distance(pred_pcd), dtype=np.float64)
-    inlier = d_pred <= o.acc_trunc
-    d_acc = d_pred[inlier]
-    d_comp = np.minimum(d_gt, o.comp_trunc)
-
-    accuracy = float(d_acc.mean()) if len(d_acc) else float("nan")
-    completeness = float(d_comp.mean())
-    precision = float((d_acc < o.threshold).mean() * 100.0) if len(d_acc) else 0.0
-    recall = float((d_gt < o.threshold).mean() * 100.0)
-    fscore = 0.0 if precision + recall == 0 else 2.0 * precision * recall / (precision + recall)
-    figures = {
-        "accuracy": accuracy,
-        "completeness": completeness,
-        "chamfer_l1": 0.5 * (accuracy + completeness),
-        "chamfer_l2": math.sqrt(0.5 * (float(np.mean(d_acc**2)) + float(np.mean(d_comp**2))))
-        if len(d_acc)
-        else float("nan"),
-        "precision": precision,
-        "recall": recall,
-        "fscore": float(fscore),
-        "precision_all": float((d_pred < o.threshold).mean() * 100.0),
-        "ignored": int((~inlier).sum()),
-        "ignored_percent": float((~inlier).mean() * 100.0),
-        "pred_points": len(d_pred),
-        "gt_points": len(d_gt),
-        "cropped": int(cropped),
-    }
-    return figures, d_pred, np.asarray(pred_pcd.points)
+    sums = Distances(o.acc_trunc, o.comp_trunc, o.threshold)
+    sums.add(d_pred, d_gt)
+    return {**sums.figures(), "cropped": int(cropped)}, d_pred, np.asarray(pred_pcd.points)
 
 
-def evaluate_geometries(g_pred: Geometry, g_gt: Geometry, options: MeshEvalOptions | None = None) -> MeshResult:
-    """The protocol on two loaded geometries (load the ground truth once to compare several predictions)."""
+def evaluate_tiled(
+    g_pred: Geometry, g_gt: Geometry, options: MeshEvalOptions, keep_errors: bool = True
+) -> tuple[dict[str, Any], np.ndarray, np.ndarray]:
+    """Steps 2–7 tile by tile (`mesh_tiles`), for maps too large to score at once: the same figures, memory
+    bounded by a tile. The per-point distances and points come back memory-mapped from disk (empty
+    without `keep_errors`); distances beyond max(acc_trunc, comp_trunc) are only known to be larger."""
+    o = options
+    margin = max(o.acc_trunc, o.comp_trunc)
+    gt = g_gt.deduped_tiles(o, margin)
+    lo, hi = g_gt.bounds()
+    crop = (lo - o.crop_margin, hi + o.crop_margin) if o.crop else None
+    pred = g_pred.raw_tiles(o).deduped(margin, crop, consume=True)  # a prediction in tiles is scored once
+    if pred.count == 0:
+        return {"empty": True, "cropped": pred.cropped}, np.empty(0), np.empty((0, 3))
+    sums = Distances(o.acc_trunc, o.comp_trunc, o.threshold)
+    errors = pred.root / "errors.f32"  # x, y, z, distance per point
+    with open(errors, "wb") as f:
+        for points, d_pred in score_tiles(pred, gt, sums):
+            if keep_errors:
+                f.write(np.column_stack((points, d_pred)).astype(np.float32).tobytes())
+    tiles = f"{len(pred.keys | gt.keys)} tiles of {gt.tile:g} m"
+    figures = {**sums.figures(), "cropped": int(pred.cropped), "tiles": tiles}
+    if not keep_errors:
+        return figures, np.empty(0), np.empty((0, 3))
+    # Mapped, the file outlives the store's folder (removed with `pred`) until the result is dropped
+    table = np.memmap(errors, dtype=np.float32, mode="r").reshape(-1, 4)
+    return figures, table[:, 3], table[:, :3]
+
+
+def evaluate_geometries(
+    g_pred: Geometry, g_gt: Geometry, options: MeshEvalOptions | None = None, keep_errors: bool = True
+) -> MeshResult:
+    """The protocol on two loaded geometries (load the ground truth once to compare several predictions).
+    A tiled comparison consumes `g_pred`'s tiles (a second one raises); without `keep_errors` it drops the
+    per-point errors (`save_errors` needs them), which for a whole sequence are gigabytes on disk."""
     o = options or MeshEvalOptions()
-    figures, d_pred, xyz = evaluate_points(g_pred.points, g_gt, o)
+    in_tiles = g_pred.tiles is not None or g_gt.tiles is not None
+    if in_tiles or max(g_pred.count, g_gt.count) > o.max_points:
+        figures, d_pred, xyz = evaluate_tiled(g_pred, g_gt, o, keep_errors)
+    else:
+        figures, d_pred, xyz = evaluate_points(g_pred.points, g_gt, o)
+    tiles = figures.pop("tiles", None)
     if figures.get("empty"):
         raise InputError(
             g_pred.path,
@@ -334,6 +400,8 @@ def evaluate_geometries(g_pred: Geometry, g_gt: Geometry, options: MeshEvalOptio
             if wanted > o.max_points:
                 pieces = math.ceil(wanted / o.max_points)
                 notes.append(f"{g.path.name}: {wanted:,} points sampled in about {pieces} pieces of ≤ {o.max_points:,}")
+    if tiles is not None:
+        notes.append(f"scored in {tiles} (maps of more than {o.max_points:,} points)")
     if figures["accuracy"] != figures["accuracy"]:
         notes.append(f"every predicted point is farther than {o.acc_trunc} m from the ground truth")
     return MeshResult(
