@@ -166,7 +166,7 @@ def lap_run(lap: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
     """SLAM on the lap with loop closure (on by default): the kitti preset, with a third of its mapping
     iterations (this checks the run's loop closure, not the tracker's accuracy)."""
     out = tmp_path_factory.mktemp("laprun")
-    args = ("run", "--dataset", "kitti", "--root", lap, "--seq", "00", "-c", "kitti", "--iters", "10")
+    args = ("run", "--dataset", "kitti", "--root", lap, "--seq", "00", "-c", "kitti", "--iters", "10", "--mesh")
     result = run_cli(*args, "--output", out)
     assert result.returncode == 0, result.stderr
     (run_dir,) = out.iterdir()
@@ -190,6 +190,10 @@ def test_slam_on_the_lap_writes_both_trajectories_and_its_loops(lap_run: Path) -
     assert closed <= odometry_ate + 1e-3, table
     metrics = json.loads((lap_run / "metrics.json").read_text())
     assert {"ate", "ate_odometry"} <= set(metrics)
+    import open3d as o3d  # the mesh, moved onto the corrected poses (loops.meshfollow), is whole
+
+    mesh = o3d.io.read_triangle_mesh(str(lap_run / "mesh.ply"))
+    assert len(mesh.triangles) > 1000 and np.isfinite(np.asarray(mesh.vertices)).all()
 
 
 def test_close_loops_on_a_finished_run_replays_what_the_run_did(lap_run: Path, tmp_path: Path) -> None:

@@ -6,8 +6,10 @@ from __future__ import annotations
 import copy
 from pathlib import Path
 
+import numpy as np
 import pytest
 import torch
+from scipy.spatial.transform import Rotation
 
 from nfslam.datasets import open_sequence
 from nfslam.field import NeuralField
@@ -109,3 +111,41 @@ def test_the_clock_runs_only_where_a_loop_closer_takes_the_revisits(sim_tiny: Pa
     without = Pipeline(open_loop, seq)
     assert not without.field.recency.enabled and without.odometry.tracker.field is without.field
     assert not Pipeline(closing, seq, seq.gt_poses).field.recency.enabled
+
+
+def test_the_mesh_follows_each_streets_correction_through_the_frame_that_trained_it(mapped) -> None:
+    """Street A mapped at frame 0, street B (200 m away) at frames 1-3, and a fifth pose 1 m into A that
+    trained nothing; then a loop correction that lifts frame 0 by 0.3 m, turns frames 1-3 by 2° about the
+    vertical through the origin and lifts the fifth pose by 1 m. With the training clock every vertex of A
+    moves by frame 0's lift, though half of them lie nearer the fifth pose, and every vertex of B by the
+    turn; with the clock off each vertex takes the correction of the nearest pose instead."""
+    from nfslam.loops.meshfollow import follow_corrections, vertex_frames
+    from nfslam.mesh import extract_mesh
+
+    odometry = np.stack([np.eye(4)] * 5)
+    odometry[1:, 0, 3] = (STREET_B - 1.0, STREET_B, STREET_B + 1.0, 1.0)
+    lift, lift_more, turn = np.eye(4), np.eye(4), np.eye(4)
+    lift[2, 3], lift_more[2, 3] = 0.3, 1.0
+    turn[:3, :3] = Rotation.from_euler("z", 2.0, degrees=True).as_matrix()
+    corrected = np.stack([lift @ odometry[0], *(turn @ p for p in odometry[1:4]), lift_more @ odometry[4]])
+    for forget_after in (2, 0):
+        field, _ = mapped[forget_after]
+        mesh = extract_mesh(field)
+        before = np.asarray(mesh.vertices).copy()
+        frames = vertex_frames(field, before)
+        after = np.asarray(follow_corrections(mesh, field, odometry, corrected).vertices)
+        on_b = before[:, 0] > STREET_B / 2
+        if forget_after:  # a few vertices lie in rows no frame trained: they take the nearest pose's
+            trained = frames != NEVER
+            assert trained.mean() > 0.99 and set(frames[~on_b & trained]) == {0}
+            assert set(frames[on_b & trained]) <= {1, 2, 3}
+            near_fifth = np.zeros(len(before), dtype=bool)
+        else:
+            assert (frames == NEVER).all()
+            trained = np.ones(len(before), dtype=bool)
+            near_fifth = ~on_b & (before[:, 0] > 0.5)
+        on_a = ~on_b & ~near_fifth & trained
+        assert on_b.any() and on_a.any() and (forget_after or near_fifth.any())
+        np.testing.assert_allclose(after[on_b & trained], before[on_b & trained] @ turn[:3, :3].T, atol=1e-6)
+        np.testing.assert_allclose(after[on_a], before[on_a] + (0.0, 0.0, 0.3), atol=1e-9)
+        np.testing.assert_allclose(after[near_fifth], before[near_fifth] + (0.0, 0.0, 1.0), atol=1e-9)

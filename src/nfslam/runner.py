@@ -150,6 +150,11 @@ def _write_mesh(
     m = pipeline.mesh(resolution, levels, color_by_level)
     outcome.triangles = len(m.triangles)
     labels = label_mesh(pipeline.field, m) if pipeline.field.has_semantics else None
+    closer = pipeline.loops
+    if closer is not None and closer.loops and closer.options.mesh_follows:
+        from nfslam.loops.meshfollow import follow_corrections
+
+        m = follow_corrections(m, pipeline.field, np.stack(closer.odometry), closer.poses())
     outcome.mesh_path = writer.write_mesh(m)
     # A stale file from an earlier semantic run must not stay beside a mesh without classes.
     labels_path = outcome.run_dir / MESH_LABELS

@@ -44,6 +44,9 @@ class LoopOptions:
     # A loop the optimum disagrees with beyond this chi-square quantile (6 dof, in units of loop_sigma) is
     # an outlier, dropped by the graduated non-convexity solver (about 4 sigma at 0.99)
     inlier_probability: float = 0.99
+    # The run's mesh is moved onto the corrected trajectory (`nfslam.loops.meshfollow`): each vertex by the
+    # correction of the frame that last trained it. The field itself stays where the odometry built it.
+    mesh_follows: bool = True
 
     def __post_init__(self) -> None:
         if self.keyframe_distance <= 0 or self.voxel_size <= 0 or self.check_every < 1:
