@@ -395,11 +395,10 @@ def evaluate_geometries(
         )
     notes = []
     for g in (g_pred, g_gt):
-        if g.kind == "mesh" and o.sample_points is None and g.area is not None:
+        if g.kind == "mesh" and g.area is not None and in_pieces(g.area, o):
             wanted = sample_count(g.area, o)
-            if wanted > o.max_points:
-                pieces = math.ceil(wanted / o.max_points)
-                notes.append(f"{g.path.name}: {wanted:,} points sampled in about {pieces} pieces of ≤ {o.max_points:,}")
+            pieces = math.ceil(wanted / o.max_points)
+            notes.append(f"{g.path.name}: {wanted:,} points sampled in about {pieces} pieces of ≤ {o.max_points:,}")
     if tiles is not None:
         notes.append(f"scored in {tiles} (maps of more than {o.max_points:,} points)")
     if figures["accuracy"] != figures["accuracy"]:
