@@ -3,7 +3,7 @@
     python eval/bench_profile.py [--sequences kitti-tiny,town] [--town-frames 200]
                                  [--trajectory FILE --trajectory-frames A:B] [--preset kitti]
                                  [--device cpu] [--work /tmp/bench_profile] [--out eval/results/profile.json]
-                                 [--render]
+                                 [--cli kitti-tiny,town] [--render]
 
 Runs `nfslam run`'s loop (`runner.run_pipeline`: run directory, checkpoints every 50 frames or, where writing
 would take more than 3 % of the time, later) with the preset on each sequence and splits every frame's time
@@ -13,7 +13,10 @@ search); mapping (down-sampling, ray sampling, nearest-point targets, voxel allo
 optimiser's forward/backward and steps, the write-back); then the checkpoints, and what is left of the wall
 time (recording the run directory, the loop itself). Beside them: points per scan and after down-sampling,
 training samples, voxels per level at the end, and the map's memory, the number and size of the checkpoints,
-and the process's peak resident memory. Speed-ups are chosen from this table and shown in it.
+and the process's peak resident memory. "With start-up" adds the run's own set-up (pipeline, run directory)
+to the loop; the sequences of `--cli` are also run as `nfslam run` from the shell, which adds the
+interpreter, the imports, opening the sequence and the ATE at the end: what a user waits for. Speed-ups are
+chosen from this table and shown in it.
 
 Sequences: `kitti-tiny` (`../shared/data/kitti00_tiny`, 25 real scans), `town` (`nfslam simulate --preset
 town`, its first `--town-frames` scans) and, with `--trajectory`, a sequence simulated along a KITTI pose
@@ -126,6 +129,20 @@ def profile(root: Path, preset: str, run_dir: Path, device: str = "cpu") -> dict
     }
 
 
+def cli_run(root: Path, preset: str, out: Path, device: str = "cpu") -> dict:
+    """`nfslam run` on `root` as a user types it, timed from the shell: interpreter, imports, opening the
+    sequence, the loop and the ATE at the end. What the user waits for, beside the loop's own figures."""
+    nfslam = str(Path(sys.executable).with_name("nfslam"))
+    source = [] if (root / "simulation.yaml").is_file() else ["--pose-source", "semantickitti"]
+    cmd = [nfslam, "run", "--dataset", "kitti", "--root", str(root), "--seq", "00", "-c", preset]
+    cmd += [*source, "--device", device, "-o", str(out), "--overwrite"]
+    t0 = time.perf_counter()
+    subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL)
+    wall_s = time.perf_counter() - t0
+    frames = len(open_sequence("kitti", root, "00"))
+    return {"wall_s": wall_s, "fps": frames / wall_s}
+
+
 def group_ms(fig: dict, prefixes: tuple[str, ...]) -> float:
     return sum(ms for k, ms in fig["stage_ms"].items() if k.startswith(prefixes))
 
@@ -147,6 +164,8 @@ def rows(doc: dict) -> list[tuple[str, list[str], bool]]:
     out.append(
         ("fps (loop) / with start-up", [f"{seqs[s]['fps']:.2f} / {seqs[s]['wall_fps']:.2f}" for s in names], True)
     )
+    if all("cli" in seqs[s] for s in names):
+        out.append(("`nfslam run` from the shell: fps / s", [cli_text(seqs[s]) for s in names], True))
     out.append(("first frame ms", [fmt(seqs[s]["first_frame_ms"]) for s in names], False))
     out.append(("start-up s", [f"{seqs[s]['startup_s']:.2f}" for s in names], False))
     out.append(("points per scan (cropped)", [f"{seqs[s]['points']:.0f}" for s in names], False))
@@ -158,6 +177,10 @@ def rows(doc: dict) -> list[tuple[str, list[str], bool]]:
     out.append(("peak resident memory MiB (process, so far)", [f"{seqs[s]['peak_rss_mib']:.0f}" for s in names], False))
     out.append(("flagged frames", [str(seqs[s]["flagged"]) for s in names], False))
     return out
+
+
+def cli_text(fig: dict) -> str:
+    return f"{fig['cli']['fps']:.2f} / {fig['cli']['wall_s']:.1f}" if "cli" in fig else "–"
 
 
 def checkpoint_share(fig: dict) -> float:
@@ -208,6 +231,9 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--device", default="cpu", help="torch device of the runs (cpu, cuda)")
     parser.add_argument("--work", type=Path, default=Path("/tmp/bench_profile"))
     parser.add_argument("--out", type=Path, default=ROOT / "eval" / "results" / "profile.json")
+    parser.add_argument(
+        "--cli", default="kitti-tiny,town", help="sequences also timed as `nfslam run` from the shell (comma-separated)"
+    )
     parser.add_argument("--render", action="store_true", help="print the results file's table only")
     args = parser.parse_args(argv)
     if args.render:
@@ -219,6 +245,8 @@ def main(argv: list[str] | None = None) -> None:
     for name, root in sequences(args).items():
         console.print(f"profiling {name} ({root})", highlight=False)
         doc["sequences"][name] = profile(root, args.preset, args.work / "runs" / name, args.device)
+        if name in args.cli.split(","):
+            doc["sequences"][name]["cli"] = cli_run(root, args.preset, args.work / "cli" / name, args.device)
     show(doc)
     write_json(args.out, doc)
     console.print(f"wrote {args.out}", highlight=False)

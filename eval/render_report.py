@@ -375,9 +375,12 @@ def rows_profile(docs: dict[str, dict]) -> list[tuple[str, str, str, str]]:
                 f"; {fig['checkpoints']} checkpoints, {checkpoint_share(fig):.1f} % of the time, "
                 f"the last {fig['checkpoint_mib']:.0f} MiB"
             )
+        shell = ""
+        if "cli" in fig:
+            shell = f"; `nfslam run` from the shell {fig['cli']['fps']:.2f} fps, {fig['cli']['wall_s']:.1f} s"
         parts.append(
             f"{name} ({fig['frames']} frames): {fig['frame_ms']:.0f} ms per frame, {fig['fps']:.2f} fps "
-            f"({fig['wall_fps']:.2f} with start-up; track {track:.0f} ms, map {mapping:.0f} ms"
+            f"({fig['wall_fps']:.2f} with the run's start-up{shell}; track {track:.0f} ms, map {mapping:.0f} ms"
             f"{checkpoints}; peak RSS {fig['peak_rss_mib']:.0f} MiB)"
         )
     gpu = " GPU (`--device cuda`): unmeasured." if doc.get("machine", {}).get("device") == "cpu" else ""

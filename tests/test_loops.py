@@ -84,6 +84,22 @@ def _end_error(poses: np.ndarray, truth: np.ndarray) -> float:
     return float(np.linalg.norm(poses[-1, :3, 3] - truth[-1, :3, 3]))
 
 
+def test_a_keyframe_holds_open3ds_voxel_means_of_a_real_scan(kitti_tiny: Path) -> None:
+    """The keyframe's NumPy down-sampling gives what Open3D's `voxel_down_sample` gives on a real KITTI
+    scan (its grid from the cloud's minimum, float64 means), point for point up to order, so that loop
+    verification registers the same clouds without importing Open3D for every keyframe."""
+    import open3d as o3d
+
+    scan = np.fromfile(kitti_tiny / "sequences" / "00" / "velodyne" / "000003.bin", np.float32).reshape(-1, 4)[:, :3]
+    ours = downsampled(scan, 0.5, 50.0)
+    near = scan.astype(np.float64)[range_mask(scan, 0.0, 50.0)]
+    cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(near)).voxel_down_sample(0.5)
+    theirs = np.asarray(cloud.points, np.float32)
+    assert 5000 < len(ours) < len(near) / 5
+    assert ours.shape == theirs.shape
+    np.testing.assert_array_equal(ours[np.lexsort(ours.T)], theirs[np.lexsort(theirs.T)])
+
+
 def test_the_pose_graph_closes_a_square_and_drops_a_wrong_loop() -> None:
     """A 40-pose square whose odometry turns 0.05° too much and moves 1 % too far per step: exact loop
     constraints from the last poses to the first take back nearly half of the last pose's drift (the

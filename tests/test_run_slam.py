@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -94,3 +96,23 @@ def test_simulated_streets_run_the_street_preset_by_default(sim_tiny: Path, kitt
     real = open_sequence("kitti", kitti_tiny, "00")
     assert simulated.options["simulated"] and not real.options["simulated"]
     assert default_preset(simulated) == default_preset(real) == "kitti"
+
+
+def test_a_kitti_run_without_a_mesh_does_not_import_open3d(kitti_tiny: Path, tmp_path: Path) -> None:
+    """`nfslam run` on real KITTI with the kitti preset (loop closure on, keyframes from the first frame)
+    never loads Open3D unless a loop is verified or a mesh is asked for: its import (0.4–0.6 s here) would
+    be a tenth of a 25-frame run's wall time."""
+    code = (
+        "import sys\n"
+        "from nfslam.cli import main\n"
+        f"sys.argv = ['nfslam', 'run', '--root', {str(kitti_tiny)!r}, '--frames', '0:3', '-o', {str(tmp_path)!r}]\n"
+        "try:\n"
+        "    main()\n"
+        "except SystemExit as e:\n"
+        "    assert e.code == 0, e.code\n"
+        "print('open3d' in sys.modules)\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip().splitlines()[-1] == "False"
+    assert len(Run.load(tmp_path / "kitti-00-nfslam").poses) == 3

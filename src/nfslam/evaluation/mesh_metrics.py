@@ -361,9 +361,9 @@ def evaluate_tiled(
         return {"empty": True, "cropped": pred.cropped}, np.empty(0), np.empty((0, 3))
     sums = Distances(o.acc_trunc, o.comp_trunc, o.threshold)
     errors = pred.root / "errors.f32"  # x, y, z, distance per point
-    with open(errors, "wb") as f:
+    with open(errors, "wb") if keep_errors else contextlib.nullcontext() as f:
         for points, d_pred in score_tiles(pred, gt, sums):
-            if keep_errors:
+            if f is not None:
                 f.write(np.column_stack((points, d_pred)).astype(np.float32).tobytes())
     tiles = f"{len(pred.keys | gt.keys)} tiles of {gt.tile:g} m"
     figures = {**sums.figures(), "cropped": int(pred.cropped), "tiles": tiles}

@@ -84,15 +84,19 @@ class _LevelData:
     found: torch.Tensor  # (S,) float mask: allocated at this level
 
 
-def _warm_up() -> None:
+def _warm_up(options: MappingOptions) -> None:
     """Pay the process' one-time cost of mapping when the mapper is built, not in the first frame.
 
-    The first KD-tree imports Open3D (0.4–0.9 s on this machine, as its speed varies): most of the first
-    frame's mapping time on KITTI otherwise, which then read as a slow frame in `timings.csv` and the fps.
-    (`FrameAdam` is the reason no compiler stack is imported: see `nfslam.mapping.frame_adam`.) Python
-    caches the import, so a second mapper pays nothing.
+    The first KD-tree imports SciPy's spatial module, and Open3D where the samples need normals (0.4–0.9 s
+    on this machine, as its speed varies): most of the first frame's mapping time on KITTI otherwise,
+    which then read as a slow frame in `timings.csv` and the fps. (`FrameAdam` is the reason no compiler
+    stack is imported: see `nfslam.mapping.frame_adam`.) Python caches the imports, so a second mapper
+    pays nothing.
     """
-    import open3d  # noqa: F401  (the nearest-neighbour targets' KD-tree)
+    import scipy.spatial  # noqa: F401  (the nearest-point targets' KD-tree)
+
+    if options.target == "plane" or options.normal_samples:
+        import open3d  # noqa: F401  (the normals' estimation)
 
 
 class Mapper:
@@ -126,7 +130,7 @@ class Mapper:
         self._cpu_gen.manual_seed(options.seed + 1)
         self._sem_gen = torch.Generator()  # semantic batches: the geometry's random stream stays untouched
         self._sem_gen.manual_seed(options.seed + 2)
-        _warm_up()
+        _warm_up(options)
 
     # -- the per-frame step --------------------------------------------------------------------------------
     def update(

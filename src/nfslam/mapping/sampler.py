@@ -103,9 +103,12 @@ def sample_rays(
 
 
 class NearestPoints:
-    """Distance to the closest point of a cloud: Open3D's batched, multi-threaded KD-tree (CPU).
+    """Distance to the closest point of a cloud: SciPy's KD-tree (`cKDTree`, queries on the threads torch
+    uses), with Open3D's normal estimation where normals are asked for.
 
-    Built once per scan; queries come in as one array, so there is no Python loop per point.
+    Built once per scan; queries come in as one array, so there is no Python loop per point. SciPy is
+    already loaded with the pose files (evo), Open3D is not: a run that needs no normals does not pay its
+    0.4-0.6 s import.
     With `normals_k` > 0 the distance is measured to the closest point's tangent plane (normals from its
     `normals_k` nearest neighbours) within `disc_radius` of it, and to the point itself beyond: LiDAR
     points are sparse across scan lines, so the distance to the nearest *point* from just above a
@@ -113,21 +116,25 @@ class NearestPoints:
     """
 
     def __init__(self, cloud: np.ndarray, normals_k: int = 0, disc_radius: float = 0.0, plane: bool = True) -> None:
-        import open3d as o3d
+        from scipy.spatial import cKDTree
 
-        self._o3d = o3d
         self.size = int(len(cloud))
         self.cloud = np.ascontiguousarray(cloud, np.float32)
         self.disc_radius = float(disc_radius)
         self.plane = bool(plane)  # False: normals only for `normals_at`, distances to the points
         self.normals: np.ndarray | None = None
-        tensor = o3d.core.Tensor(self.cloud)
         if normals_k > 0 and self.size >= 3:
-            pcd = o3d.t.geometry.PointCloud(tensor)
+            import open3d as o3d
+
+            pcd = o3d.t.geometry.PointCloud(o3d.core.Tensor(self.cloud))
             pcd.estimate_normals(max_nn=int(normals_k))
             self.normals = pcd.point.normals.numpy()
-        self._nns = o3d.core.nns.NearestNeighborSearch(tensor)
-        self._nns.knn_index()
+        self._tree = cKDTree(self.cloud)
+
+    def _nearest(self, queries: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(distance (Q,) float32, index (Q,)) of each query's nearest cloud point."""
+        dist, idx = self._tree.query(queries, k=1, workers=max(1, torch.get_num_threads()))
+        return dist.astype(np.float32), idx
 
     def normals_at(self, points: np.ndarray, origin: np.ndarray) -> np.ndarray:
         """(P, 3) float32 unit normal of each point's nearest cloud point, turned to face `origin` (3,)
@@ -135,8 +142,7 @@ class NearestPoints:
         if self.normals is None:
             raise ValueError("this cloud has no normals: build it with normals_k > 0")
         points = np.ascontiguousarray(points, np.float32)
-        idx, _ = self._nns.knn_search(self._o3d.core.Tensor(points), 1)
-        n = self.normals[idx.numpy()[:, 0]]
+        n = self.normals[self._nearest(points)[1]]
         flip = np.einsum("ij,ij->i", n, origin[None, :] - points) < 0
         return np.where(flip[:, None], -n, n).astype(np.float32)
 
@@ -145,11 +151,9 @@ class NearestPoints:
         if len(queries) == 0:
             return np.zeros(0, np.float32)
         queries = np.ascontiguousarray(queries, np.float32)
-        idx, d2 = self._nns.knn_search(self._o3d.core.Tensor(queries), 1)
-        dist = np.sqrt(d2.numpy()[:, 0])
+        dist, i = self._nearest(queries)
         if self.normals is None or not self.plane:
             return dist
-        i = idx.numpy()[:, 0]
         plane = np.abs(np.einsum("ij,ij->i", queries - self.cloud[i], self.normals[i]))
         # Distance to a disc of radius r around the nearest point: the plane distance near it, growing
         # towards the point distance farther away (continuous; never more than the point distance).
