@@ -360,6 +360,24 @@ def rows_mapping_table(docs: dict[str, dict]) -> list[tuple[str, str, str, str]]
     return rows
 
 
+def rows_revisit(docs: dict[str, dict]) -> list[tuple[str, str, str, str]]:
+    doc = docs.get("revisit")
+    if doc is None:
+        return []
+    before, after = doc["passes"]["first_pass"], doc["passes"]["after"]
+    street = doc["street"]
+    what = (
+        f"the town's revisited street (frames {street['revisit'][0]}–{street['revisit'][1]} drive frames "
+        f"{street['visited'][0]}–{street['visited'][1]} again), `{doc['preset']}` preset, mesh without alignment"
+    )
+    result = (
+        f"before the revisit C-L1 {before['cl1_cm']:.2f} cm, F {before['fscore_percent']:.1f} %; after it (loop "
+        f"closure, followed mesh) C-L1 {after['cl1_cm']:.2f} cm, F {after['fscore_percent']:.1f} %; ATE "
+        f"{after['ate_m']:.3f} m (odometry {after['ate_odometry_m']:.3f} m)"
+    )
+    return [(what, result, machine_of(doc), f"`{doc.get('command', '')}`")]
+
+
 def rows_profile(docs: dict[str, dict]) -> list[tuple[str, str, str, str]]:
     doc = docs.get("profile")
     if doc is None:
@@ -390,7 +408,7 @@ def rows_profile(docs: dict[str, dict]) -> list[tuple[str, str, str, str]]:
 
 def headline(docs: dict[str, dict]) -> list[str]:
     rows = rows_kitti_tiny(docs) + rows_profile(docs) + rows_motion(docs) + rows_sequences(docs)
-    rows += rows_loops(docs) + rows_mapping_table(docs)
+    rows += rows_loops(docs) + rows_revisit(docs) + rows_mapping_table(docs)
     lines = ["| benchmark | figures | measured on | command |", "|---|---|---|---|"]
     lines += ["| " + " | ".join(cell.replace("|", "\\|") for cell in row) + " |" for row in rows]
     if not rows:

@@ -197,9 +197,17 @@ def write_more_results(folder: Path) -> None:
                      "one sorted array": [20.0 * (i + 1) for i in range(8)]},
         finest_voxels=[400_000 * (i + 1) for i in range(8)],
     )  # fmt: skip
+    street = {"acc_cm": 4.3, "comp_cm": 8.61, "cl1_cm": 6.46, "precision_percent": 93.2, "recall_percent": 80.1,
+              "fscore_percent": 86.15, "ate_m": 0.0251, "ate_odometry_m": 0.0741}  # fmt: skip
+    revisit = provenance(
+        "revisit", preset="kitti", street={"revisit": [463, 563], "visited": [0, 90], "lo": [-15.0, -15.0, -5.0],
+                                           "hi": [87.0, 15.0, 10.0]},
+        passes={"first_pass": {**street, "data": TOWN, "frames": 463, "cl1_cm": 7.56, "ate_odometry_m": None},
+                "after": {**street, "data": TOWN, "frames": 564}},
+    )  # fmt: skip
     docs = {"mapping": mapping, "semantics": semantics, "tracking": tracking, "tracking_speed": tracking_speed,
             "mesh_eval": mesh_eval, "mesh_misses": mesh_misses, "mapping_table": mapping_table,
-            "profile": profile, "loops": loops, "allocation": allocation}  # fmt: skip
+            "profile": profile, "loops": loops, "allocation": allocation, "revisit": revisit}  # fmt: skip
     for name, doc in docs.items():
         (folder / f"{name}.json").write_text(json.dumps(doc))
 
@@ -268,6 +276,7 @@ def test_every_benchmark_script_renders_its_results_file(tmp_path):
         "## Whole-loop profile",
         "## Loop closure on full-length simulated KITTI sequences",
         "## Allocation as the map grows",
+        "## Revisited street",
     )
     # fmt: skip
     for text in sections:
@@ -276,13 +285,13 @@ def test_every_benchmark_script_renders_its_results_file(tmp_path):
     assert "| checkpoints written / MiB of the last | 2 / 150 (0.0 % of the time) |" in report
     assert "| peak resident memory MiB (process, so far) | 700 |" in report
     headline = (
-        "kitti-tiny (25 frames): 1000 ms per frame, 1.00 fps (0.80 with start-up; track 280 ms, map 686 ms; "
+        "kitti-tiny (25 frames): 1000 ms per frame, 1.00 fps (0.80 with the run's start-up; track 280 ms, map 686 ms; "
         "2 checkpoints, 0.0 % of the time, the last 150 MiB; peak RSS 700 MiB)"
     )
     assert headline in readme
     assert "(No renderer for this results file" not in report
     benchmarks = ("mapping", "semantics", "tracking", "tracking_speed", "mesh_eval", "mesh_misses", "mapping_table",
-                  "profile", "loops", "allocation")  # fmt: skip
+                  "profile", "loops", "allocation", "revisit")  # fmt: skip
     for benchmark in benchmarks:
         assert f"- results file: `eval/results/{benchmark}.json`" in report
         assert f"- commit: `{benchmark}-commit`, 2030-01-04T00:00:00+00:00" in report
@@ -308,6 +317,8 @@ def test_every_benchmark_script_renders_its_results_file(tmp_path):
     )  # fmt: skip
     assert "nfslam 0.383 → 0.301 m (118 loops, 0 false), KISS-ICP 0.383 → 0.065 m" in readme
     assert "loop closer 16.5 ms per frame (1.5 % of nfslam's frame time)" in readme
+    assert "before the revisit C-L1 7.56 cm, F 86.2 %; after it (loop closure, followed mesh) C-L1 6.46 cm" in readme
+    assert "| before the revisit (frames 0:463) | 4.30 | 8.61 | 7.56 | 86.2 | 0.025 | – |" in report
     for text in figures:
         assert text in report, text
     assert "/tmp" not in report
