@@ -129,7 +129,7 @@ def profile(root: Path, preset: str, run_dir: Path, device: str = "cpu") -> dict
     }
 
 
-def cli_run(root: Path, preset: str, out: Path, device: str = "cpu") -> dict:
+def cli_run(root: Path, frames: int, preset: str, out: Path, device: str = "cpu") -> dict:
     """`nfslam run` on `root` as a user types it, timed from the shell: interpreter, imports, opening the
     sequence, the loop and the ATE at the end. What the user waits for, beside the loop's own figures."""
     nfslam = str(Path(sys.executable).with_name("nfslam"))
@@ -139,7 +139,6 @@ def cli_run(root: Path, preset: str, out: Path, device: str = "cpu") -> dict:
     t0 = time.perf_counter()
     subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL)
     wall_s = time.perf_counter() - t0
-    frames = len(open_sequence("kitti", root, "00"))
     return {"wall_s": wall_s, "fps": frames / wall_s}
 
 
@@ -164,7 +163,7 @@ def rows(doc: dict) -> list[tuple[str, list[str], bool]]:
     out.append(
         ("fps (loop) / with start-up", [f"{seqs[s]['fps']:.2f} / {seqs[s]['wall_fps']:.2f}" for s in names], True)
     )
-    if all("cli" in seqs[s] for s in names):
+    if any("cli" in seqs[s] for s in names):
         out.append(("`nfslam run` from the shell: fps / s", [cli_text(seqs[s]) for s in names], True))
     out.append(("first frame ms", [fmt(seqs[s]["first_frame_ms"]) for s in names], False))
     out.append(("start-up s", [f"{seqs[s]['startup_s']:.2f}" for s in names], False))
@@ -246,7 +245,8 @@ def main(argv: list[str] | None = None) -> None:
         console.print(f"profiling {name} ({root})", highlight=False)
         doc["sequences"][name] = profile(root, args.preset, args.work / "runs" / name, args.device)
         if name in args.cli.split(","):
-            doc["sequences"][name]["cli"] = cli_run(root, args.preset, args.work / "cli" / name, args.device)
+            fig = doc["sequences"][name]
+            fig["cli"] = cli_run(root, fig["frames"], args.preset, args.work / "cli" / name, args.device)
     show(doc)
     write_json(args.out, doc)
     console.print(f"wrote {args.out}", highlight=False)

@@ -85,15 +85,19 @@ def merge_sorted(
     return keys, vals
 
 
-def voxel_downsample(points: torch.Tensor, size: float, reduce: str = "mean") -> torch.Tensor:
+def voxel_downsample(
+    points: torch.Tensor, size: float, reduce: str = "mean", origin: torch.Tensor | None = None
+) -> torch.Tensor:
     """One point per occupied voxel of edge `size`: the mean of its points ("mean", as Open3D's
     `voxel_down_sample`) or the first one in input order ("first", keeps measured positions exactly).
+    The grid has a voxel corner at `origin` (3,) (default the world origin; Open3D puts it at the cloud's
+    minimum less half a voxel).
 
     Batched: `torch.unique` groups the points, a scatter reduces each group; `size <= 0` returns the input.
     """
     if size <= 0 or points.shape[0] == 0:
         return points
-    keys, _ = voxel_keys(points, size)
+    keys, _ = voxel_keys(points if origin is None else points - origin, size)
     _, inverse = torch.unique(keys, return_inverse=True)
     m = int(inverse.max()) + 1
     if reduce == "first":

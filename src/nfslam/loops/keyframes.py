@@ -6,13 +6,14 @@ import numpy as np
 import torch
 
 from nfslam.geometry.crop import range_mask
+from nfslam.geometry.voxel import voxel_downsample
 
 
 def downsampled(points: np.ndarray, voxel_size: float, max_range: float) -> np.ndarray:
     """(M, 3) float32: `points` within `max_range` of the sensor, the mean of each `voxel_size` voxel.
 
     The grid and the mean are those of Open3D's `voxel_down_sample` (voxels counted from the cloud's
-    minimum less half a voxel, means in float64), in batched torch on the CPU: a keyframe is taken from
+    minimum less half a voxel, means in float64), by `voxel_downsample` on the CPU: a keyframe is taken from
     the first frame on, and importing Open3D there would cost every run 0.4-0.6 s before a loop is ever
     verified. As fast as Open3D's (10 ms for a 124 k-point KITTI scan, range crop included).
     """
@@ -20,12 +21,7 @@ def downsampled(points: np.ndarray, voxel_size: float, max_range: float) -> np.n
     near = torch.from_numpy(points[range_mask(points, 0.0, max_range)])
     if len(near) == 0:
         return np.zeros((0, 3), np.float32)
-    coords = torch.floor((near - (near.min(dim=0).values - voxel_size / 2)) / voxel_size).long()
-    dims = coords.max(dim=0).values + 1
-    flat = (coords[:, 0] * dims[1] + coords[:, 1]) * dims[2] + coords[:, 2]
-    _, inverse, counts = torch.unique(flat, return_inverse=True, return_counts=True)
-    sums = near.new_zeros((len(counts), 3)).index_add_(0, inverse, near)
-    return (sums / counts[:, None]).float().numpy()
+    return voxel_downsample(near, voxel_size, origin=near.min(dim=0).values - voxel_size / 2).float().numpy()
 
 
 class KeyframeStore:

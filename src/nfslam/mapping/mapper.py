@@ -84,6 +84,11 @@ class _LevelData:
     found: torch.Tensor  # (S,) float mask: allocated at this level
 
 
+def _needs_normals(options: MappingOptions) -> bool:
+    """Whether the frame's KD-tree estimates normals: for tangent-plane targets or normal samples."""
+    return options.target == "plane" or bool(options.normal_samples)
+
+
 def _warm_up(options: MappingOptions) -> None:
     """Pay the process' one-time cost of mapping when the mapper is built, not in the first frame.
 
@@ -95,7 +100,7 @@ def _warm_up(options: MappingOptions) -> None:
     """
     import scipy.spatial  # noqa: F401  (the nearest-point targets' KD-tree)
 
-    if options.target == "plane" or options.normal_samples:
+    if _needs_normals(options):
         import open3d  # noqa: F401  (the normals' estimation)
 
 
@@ -173,12 +178,11 @@ class Mapper:
                 hit_labels = hit_labels[pick]
         clock.lap("sampling")
         # The KD-tree over the scan gives the targets and, for normal samples, the hits' normals.
-        plane = opt.target == "plane"
         nearest = NearestPoints(
             cloud.cpu().numpy(),
-            normals_k=opt.normal_neighbors if plane or opt.normal_samples else 0,
+            normals_k=opt.normal_neighbors if _needs_normals(opt) else 0,
             disc_radius=opt.disc_radius,
-            plane=plane,
+            plane=opt.target == "plane",
         )
         normals = None
         if opt.normal_samples:
