@@ -85,9 +85,10 @@ def _end_error(poses: np.ndarray, truth: np.ndarray) -> float:
 
 
 def test_a_keyframe_holds_open3ds_voxel_means_of_a_real_scan(kitti_tiny: Path) -> None:
-    """The keyframe's NumPy down-sampling gives what Open3D's `voxel_down_sample` gives on a real KITTI
-    scan (its grid from the cloud's minimum, float64 means), point for point up to order, so that loop
-    verification registers the same clouds without importing Open3D for every keyframe."""
+    """The keyframe's down-sampling (`voxel_downsample` on Open3D's grid) gives what Open3D's
+    `voxel_down_sample` gives on a real KITTI scan (its grid from the cloud's minimum, float64 means),
+    point for point up to order, so that loop verification registers the same clouds without importing
+    Open3D for every keyframe."""
     import open3d as o3d
 
     scan = np.fromfile(kitti_tiny / "sequences" / "00" / "velodyne" / "000003.bin", np.float32).reshape(-1, 4)[:, :3]
