@@ -34,12 +34,11 @@ mapping:
   # mesh 11 % worse in C-L1 than the ground-truth-pose one; with these 7 %). The price: a young map
   # slides more under the tracker along the road (88 frames with 0.3° vibration: ATE 0.011 -> 0.025 m).
   reg_weights: [0.001, 0.0003, 0.0001]
-  # The MLPs train over the first 10 frames, then stay fixed. They are shared by the whole map, so each
-  # of their steps also moves the surfaces mapped before, and the tracker follows the move: while they
-  # train, the young trajectory tilts. Simulated town, 564 frames, mapping seeds 0 / 1, training them over
-  # 30 frames: poses tilted 0.111 / 0.126° on average, 0.175 / 0.194 m off the ground truth without
-  # alignment, ATE 0.025 / 0.031 m; over 10: 0.052 / 0.054°, 0.108 / 0.146 m, 0.019 / 0.027 m.
-  freeze_decoders_after: 10
+  # The MLPs train over the first 30 frames, then stay fixed (the shared decoders must not drift with
+  # each new street). After only 10 they are a draw of those frames' samples: the same 88 simulated
+  # frames mapped with ground-truth poses read C-L1 7.8-9.7 cm over three sampling seeds, 7.7-7.8 cm
+  # with 30.
+  freeze_decoders_after: 30
   # Replaying the field's own surface near the sensor re-teaches it what it already holds, against the
   # new scan; with the decoders frozen only the rows a scan sees are trained, so no street forgets without
   # it. With replay on the town's odometry read 0.235 m, off 0.028 m (importance_decay 0.9 in both).
