@@ -75,18 +75,29 @@ def bias(root: Path, preset: str, overrides: dict, mapped: int, tracked: int) ->
         "dz": float(c[:, 2].mean()),
         "dz_sd": float(c[:, 2].std()),
         "roll": float(r[:, 0].mean()),
+        "roll_sd": float(r[:, 0].std()),
         "pitch": float(r[:, 1].mean()),
+        "pitch_sd": float(r[:, 1].std()),
+        "samples": len(c),
     }
 
 
-COLUMNS = ("preset", "override", "field at own points mm", "dx mm", "dy mm", "dz mm (sd)", "roll °", "pitch °")
+COLUMNS = (
+    "preset", "override", "field at own points mm", "dx mm", "dy mm", "dz mm (sd)", "roll ° (sd)", "pitch ° (sd)"
+)  # fmt: skip
+
+
+def _with_sd(r: dict, key: str) -> str:
+    """A rotation's mean correction and, where the file has it, its spread over the tracked scans."""
+    sd = r.get(f"{key}_sd")
+    return f"{r[key]:+.4f}" + ("" if sd is None else f" ({sd:.4f})")
 
 
 def rows(doc: dict) -> list[list[str]]:
     return [
         [
             r["preset"], r["override"], f"{r['own'] * 1000:+.1f}", f"{r['dx'] * 1000:+.1f}", f"{r['dy'] * 1000:+.1f}",
-            f"{r['dz'] * 1000:+.1f} ({r['dz_sd'] * 1000:.1f})", f"{r['roll']:+.3f}", f"{r['pitch']:+.3f}",
+            f"{r['dz'] * 1000:+.1f} ({r['dz_sd'] * 1000:.1f})", _with_sd(r, "roll"), _with_sd(r, "pitch"),
         ]
         for r in doc["rows"]
     ]  # fmt: skip
@@ -97,8 +108,9 @@ def markdown(doc: dict) -> str:
     about = (
         f"Frames 0:{doc['mapped']} mapped with ground-truth poses, then every third of the next {doc['tracked']} "
         "scans tracked from its ground-truth pose against the field mapped so far: the mean correction is the "
-        "bias a SLAM run accumulates (0 for an unbiased field and tracker); the field at the last mapped scans' "
-        "own points is 0 where the zero level set passes through the measurements."
+        "bias a SLAM run accumulates (0 for an unbiased field and tracker), its spread (sd) what it adds as a "
+        "random walk, which a rigid tilt of the whole trajectory keeps and loop closure cannot see; the field at "
+        "the last mapped scans' own points is 0 where the zero level set passes through the measurements."
     )
     data = f"- data: {dataset_text(doc['data'])}"
     return section("Tracking bias", about, doc, [data], markdown_table(COLUMNS, rows(doc), left=2))

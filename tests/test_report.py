@@ -141,7 +141,7 @@ def write_more_results(folder: Path) -> None:
     )  # fmt: skip
     tracking = provenance("tracking", data=TOWN, mapped=40, tracked=30, rows=[
         {"preset": "kitti", "override": "{}", "own": 0.0012, "dx": -0.0031, "dy": 0.0004, "dz": 0.0025, "dz_sd": 0.001,
-         "roll": 0.012, "pitch": -0.034}])  # fmt: skip
+         "roll": 0.012, "roll_sd": 0.009, "pitch": -0.034, "pitch_sd": 0.0031, "samples": 47}])  # fmt: skip
     tracking_speed = provenance(
         "tracking_speed", data={"root": "kitti00_tiny"}, preset="kitti", mapped=12, scans=8, rounds=3,
         ms_per_scan={"random (as subsampled)": [120.0, 110.0, 115.0], "voxel-key (the tracker's)": [100.0, 98.0, 99.0]},
@@ -301,7 +301,7 @@ def test_every_benchmark_script_renders_its_results_file(tmp_path):
         "| -1 | 1 | surface 0.05, 20° | 3.21 | 4.56 | 3.88 | 91.2 | 85.4 | 88.2 | 12,346 |",
         "| `run-x/mesh.ply` | 3.21 |", "`town` (nfslam simulate --preset town, seed 0)",
         "| semantics onehot (F_sem=4) | 2,000 | 3,000 | 0.25× |", "| geometry (F=3, index arrays) | 8,000 | 9,000 |",
-        "| kitti | {} | +1.2 | -3.1 | +0.4 | +2.5 (1.0) | +0.012 | -0.034 |",
+        "| kitti | {} | +1.2 | -3.1 | +0.4 | +2.5 (1.0) | +0.0120 (0.0090) | -0.0340 (0.0031) |",
         "| voxel-key (the tracker's) | 100.0 / 98.0 / 99.0 | 99.0 |", "| total | 3.75 |",
         "exact recall@0.1 m 85.0 %", "| road | 1,000,000 | 95.5 | 12.5 |", "run: `run-x`, frames 0:564",
         "| nfslam | 3.50 | 9.26 | 6.38 | 10.49 | 80.54 | 211.0 | 219.3 |",
