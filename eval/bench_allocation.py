@@ -17,13 +17,12 @@ from __future__ import annotations
 
 import argparse
 import subprocess
-import sys
 import time
 from pathlib import Path
 
 import numpy as np
 import torch
-from provenance import ROOT, header, markdown_table, section, write_json
+from provenance import ROOT, header, markdown_table, nfslam_cmd, section, write_json
 from rich.console import Console
 from rich.table import Table
 
@@ -110,8 +109,7 @@ def sequence_root(args: argparse.Namespace) -> Path:
         return args.root
     root = args.work / "sim03"
     if not (root / "simulation_cost.yaml").is_file():
-        nfslam = str(Path(sys.executable).with_name("nfslam"))
-        subprocess.run([nfslam, "simulate", str(root), "--trajectory", str(TRAJECTORY), "--force"], check=True)
+        subprocess.run(nfslam_cmd("simulate", root, "--trajectory", TRAJECTORY, "--force"), check=True)
     return root
 
 

@@ -35,7 +35,7 @@ from collections import defaultdict
 from pathlib import Path
 
 import numpy as np
-from provenance import ROOT, dataset, dataset_text, header, markdown_table, section, write_json
+from provenance import ROOT, dataset, dataset_text, header, markdown_table, nfslam_cmd, section, write_json
 from rich.console import Console
 from rich.table import Table
 
@@ -59,8 +59,7 @@ def simulated(work: Path, name: str, args: list[str]) -> Path:
     """A sequence `nfslam simulate` writes into `work/name` (once: a finished one is reused)."""
     root = work / name
     if not (root / "simulation_cost.yaml").is_file():
-        nfslam = str(Path(sys.executable).with_name("nfslam"))
-        subprocess.run([nfslam, "simulate", str(root), *args, "--force"], check=True, stdout=subprocess.DEVNULL)
+        subprocess.run(nfslam_cmd("simulate", root, *args, "--force"), check=True, stdout=subprocess.DEVNULL)
     return root
 
 
@@ -132,10 +131,9 @@ def profile(root: Path, preset: str, run_dir: Path, device: str = "cpu") -> dict
 def cli_run(root: Path, frames: int, preset: str, out: Path, device: str = "cpu") -> dict:
     """`nfslam run` on `root` as a user types it, timed from the shell: interpreter, imports, opening the
     sequence, the loop and the ATE at the end. What the user waits for, beside the loop's own figures."""
-    nfslam = str(Path(sys.executable).with_name("nfslam"))
     source = [] if (root / "simulation.yaml").is_file() else ["--pose-source", "semantickitti"]
-    cmd = [nfslam, "run", "--dataset", "kitti", "--root", str(root), "--seq", "00", "-c", preset]
-    cmd += [*source, "--device", device, "-o", str(out), "--overwrite"]
+    cmd = nfslam_cmd("run", "--dataset", "kitti", "--root", root, "--seq", "00", "-c", preset, *source)
+    cmd += ["--device", device, "-o", str(out), "--overwrite"]
     t0 = time.perf_counter()
     subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL)
     wall_s = time.perf_counter() - t0

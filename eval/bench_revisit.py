@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 from bench_profile import simulated  # the profile's simulations, made the same way
-from provenance import ROOT, dataset, dataset_text, header, markdown_table, section, write_json
+from provenance import ROOT, dataset, dataset_text, header, markdown_table, nfslam_cmd, section, write_json
 from rich.console import Console
 from rich.table import Table
 
@@ -65,8 +65,7 @@ def slam_run(root: Path, preset: str, out: Path) -> Path:
     """`nfslam run --mesh` on `root` with `preset` into `out` (a complete run is reused)."""
     run_dir = out / "sim-town-00-nfslam"
     if not (run_dir / "mesh.ply").is_file():
-        nfslam = str(Path(sys.executable).with_name("nfslam"))
-        cmd = [nfslam, "run", "--dataset", "kitti", "--root", str(root), "--seq", "00", "-c", preset, "--mesh"]
+        cmd = nfslam_cmd("run", "--dataset", "kitti", "--root", root, "--seq", "00", "-c", preset, "--mesh")
         subprocess.run([*cmd, "-o", str(out), "--overwrite"], check=True, stdout=subprocess.DEVNULL)
     return run_dir
 

@@ -43,7 +43,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from provenance import git_info, write_json  # eval/ is on the path: run as a script or by render_report
+from provenance import git_info, nfslam_cmd, write_json  # eval/ is on the path: run as a script or by render_report
 
 from nfslam.results import Run, read_metrics
 
@@ -59,11 +59,6 @@ REVISIT_M = 5.0  # a frame revisits a place when the ground truth passes within 
 REVISIT_GAP = 300  # ... at least this many frames earlier (30 s: not the same pass)
 MESH_KEYS = ("accuracy", "completeness", "chamfer_l1", "precision", "recall", "fscore")  # eval-mesh's, m and %
 MIN_SEGMENT = 20  # revisit stretches shorter than this many frames are not reported
-
-
-def nfslam_cmd(*args: str) -> list[str]:
-    """The CLI as a user calls it, through this interpreter's environment."""
-    return [str(Path(sys.executable).with_name("nfslam")), *map(str, args)]
 
 
 def simulate(seq: str, work: Path, frames: str | None) -> Path:

@@ -88,9 +88,8 @@ COLUMNS = (
 
 
 def _with_sd(r: dict, key: str) -> str:
-    """A rotation's mean correction and, where the file has it, its spread over the tracked scans."""
-    sd = r.get(f"{key}_sd")
-    return f"{r[key]:+.4f}" + ("" if sd is None else f" ({sd:.4f})")
+    """A rotation's mean correction and its spread over the tracked scans."""
+    return f"{r[key]:+.4f} ({r[f'{key}_sd']:.4f})"
 
 
 def rows(doc: dict) -> list[list[str]]:

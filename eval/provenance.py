@@ -43,6 +43,11 @@ def write_json(path: Path, doc: dict) -> None:
     atomic_write_text(path, json.dumps(doc, indent=1) + "\n")
 
 
+def nfslam_cmd(*args: str | Path) -> list[str]:
+    """The CLI as a user calls it, through this interpreter's environment."""
+    return [str(Path(sys.executable).with_name("nfslam")), *map(str, args)]
+
+
 def command() -> str:
     """The command line that ran this process, as a user would type it again."""
     return " ".join([Path(sys.executable).name, *(shlex.quote(a) for a in sys.argv)])
