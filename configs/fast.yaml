@@ -9,6 +9,10 @@ mapping:
   dilation_shape: cross     # allocate neighbours along the axes only: fewer voxels to train and look up
   max_samples: 40960        # samples per frame at most, drawn at random: bounds the frame's sampling cost
   target_voxel_size: 0.15   # m; a sparser target cloud makes the nearest-point look-ups cheaper
+  # A frame is mapped once the sensor has moved 0.2 m or turned 1° since the last one mapped: a standing
+  # vehicle's scans are only tracked. Mapped, they let the map and the pose creep together (simulated
+  # KITTI 07's stop: 10 cm down; at 0.5 m, every other frame of slow driving went unmapped and tracked worse).
+  min_motion: [0.2, 1.0]
   # Samples per point: one fewer than the paper's near the surface and in free space.
   surface_samples: 2
   free_samples: 1

@@ -12,6 +12,7 @@ where the yaw rate peaks (turnstart4, turnstart6), and single dropped-scan gaps,
 on the straight and one 6× in the middle of the turn (gap_t; gap_not with every frame time hidden, NaN, so
 the prediction cannot scale its step to the interval). kitti1 / kitti3 are the real KITTI 00 tiny scans
 0:25 and 0:25:3 (SemanticKITTI poses), skipped with a note when ../shared/data/kitti00_tiny is absent.
+stop6 brakes to a stop on a straight, stands for 6 s and pulls away: a car waiting at a light.
 
 The turn speed of each drive is solved for so that the route's peak yaw change between frames is the
 target (the simulator blends speed and curvature over several metres, so turn_speed / radius is not the
@@ -98,6 +99,8 @@ BASE = SimConfig(
 )
 CURVE_LEGS_M = (60.0, 60.0)  # straight before and after a cruising curve
 CURVE_RAMP_S = 1.0  # the yaw rate ramps in and out over this long (a clothoid's entry)
+STOP_LEGS_M = (40.0, 40.0)  # straight before and after a stop
+STOP_DECEL, STOP_ACCEL = 3.0, 2.0  # m/s²: a normal stop at a light, and pulling away
 console = Console(width=None if sys.stdout.isatty() else 160)
 
 
@@ -121,6 +124,9 @@ class Drive:
     # its street around the path. At 2-3 m per frame a 4°/frame turn is a 29-43 m radius, a fast road's
     # curve, which would cut through the corner lots of the street grid.
     curve: bool = False
+    # Seconds standing still mid-street (braking into the stop at STOP_DECEL and pulling away at
+    # STOP_ACCEL, straight, flat), driven as a trajectory file: a car waiting at a light.
+    stop_s: float = 0.0
 
 
 def cruising_turn(speed_mps: float, yaw_deg: float) -> Drive:
@@ -147,15 +153,44 @@ def curve_poses(speed: float, yaw_deg: float) -> tuple[np.ndarray, np.ndarray]:
     return t[pick], poses
 
 
-def write_curve(path: Path, speed: float, yaw_deg: float) -> Path:
-    """The curve of `curve_poses` as a TUM file (`time x y z qx qy qz qw`, the sensor's poses)."""
-    times, poses = curve_poses(speed, yaw_deg)
+def stop_poses(speed: float, stand_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """(times, (N, 4, 4) sensor poses at 10 Hz) of a straight driven at `speed`, a stop of `stand_s`
+    seconds, and the same straight on; flat, heading along x."""
+    dt = 0.005
+    brake, pull = speed / STOP_DECEL, speed / STOP_ACCEL
+    before, after = (m / speed for m in STOP_LEGS_M)
+    t = np.arange(0.0, before + brake + stand_s + pull + after, dt)
+    v = np.full_like(t, speed)
+    braking = (t >= before) & (t < before + brake)
+    v[braking] = speed - STOP_DECEL * (t[braking] - before)
+    v[(t >= before + brake) & (t < before + brake + stand_s)] = 0.0
+    going = (t >= before + brake + stand_s) & (t < before + brake + stand_s + pull)
+    v[going] = STOP_ACCEL * (t[going] - before - brake - stand_s)
+    x = np.cumsum(v) * dt
+    pick = np.arange(0, len(t), int(round(1.0 / (FRAME_RATE * dt))))
+    poses = np.tile(np.eye(4), (len(pick), 1, 1))
+    poses[:, 0, 3] = x[pick]
+    return t[pick], poses
+
+
+def write_tum(path: Path, times: np.ndarray, poses: np.ndarray) -> Path:
+    """Planar sensor poses as a TUM file (`time x y z qx qy qz qw`)."""
     half = np.arctan2(poses[:, 1, 0], poses[:, 0, 0]) / 2
     zero = np.zeros_like(times)
     rows = np.column_stack([times, poses[:, 0, 3], poses[:, 1, 3], zero, zero, zero, np.sin(half), np.cos(half)])
     path.parent.mkdir(parents=True, exist_ok=True)
     np.savetxt(path, rows, fmt="%.9f")
     return path
+
+
+def write_curve(path: Path, speed: float, yaw_deg: float) -> Path:
+    """The curve of `curve_poses` as a TUM file."""
+    return write_tum(path, *curve_poses(speed, yaw_deg))
+
+
+def write_stop(path: Path, speed: float, stand_s: float) -> Path:
+    """The stop of `stop_poses` as a TUM file."""
+    return write_tum(path, *stop_poses(speed, stand_s))
 
 
 WIDE = 15.0
@@ -179,6 +214,7 @@ DRIVES = {
     "grade4": Drive(grade=0.04),
     "grade8": Drive(grade=0.08),
     "yaw6_distorted": Drive(yaw_deg=6.0, motion_distortion=True),
+    "stop6": Drive(speed_mps=10.0, stop_s=6.0),
 }
 
 
@@ -219,9 +255,15 @@ def frames_through_turn(cfg: SimConfig) -> int:
 def drive_config(drive: Drive, frames_cap: int | None, work: Path | None = None) -> SimConfig:
     """The SimConfig of a drive: turn speed solved for its peak yaw rate, frames through the turn; a
     curve drive writes its trajectory file under `work`."""
-    if drive.curve:
-        name = f"curve-{drive.speed_mps:g}mps-{drive.yaw_deg:g}deg.txt"
-        path = write_curve((work or Path(".")) / "trajectories" / name, drive.speed_mps, drive.yaw_deg)
+    if drive.curve or drive.stop_s:
+        folder = (work or Path(".")) / "trajectories"
+        if drive.stop_s:
+            path = write_stop(
+                folder / f"stop-{drive.speed_mps:g}mps-{drive.stop_s:g}s.txt", drive.speed_mps, drive.stop_s
+            )
+        else:
+            name = f"curve-{drive.speed_mps:g}mps-{drive.yaw_deg:g}deg.txt"
+            path = write_curve(folder / name, drive.speed_mps, drive.yaw_deg)
         return dataclasses.replace(BASE, trajectory=str(path.resolve()), frames=frames_cap)
     cfg = dataclasses.replace(
         BASE,
@@ -347,6 +389,8 @@ def build_cells() -> list[Cell]:
         Cell("curve3", "trajectory", "curve3", every(1), {"m_per_frame": 3, "yaw_deg_per_frame": 4}),
         Cell("curve_every2", "trajectory", "stride", every(2), {"stride": 2, "yaw_deg_per_frame": 4, "m_per_frame": 2}),
         Cell("curve_every3", "trajectory", "stride", every(3), {"stride": 3, "yaw_deg_per_frame": 6, "m_per_frame": 3}),
+        # braking to a stop, 6 s standing, pulling away (a trajectory file)
+        Cell("stop6", "trajectory", "stop6", every(1), {"m_per_frame": 1, "stand_s": 6}),
         Cell("kitti1", "kitti tiny", "kitti", every(1, 0, 25), {"frames": "0:25"}),
         Cell("kitti3", "kitti tiny", "kitti", every(3, 0, 25), {"frames": "0:25:3"}),
     ]

@@ -309,3 +309,24 @@ def test_mesh_of_a_fitted_street(world) -> None:
         d = scene.compute_distance(o3d.core.Tensor(np.asarray(m.vertices, dtype=np.float32))).numpy()
         on_street[name] = float(np.mean(d < 0.1))
     assert on_street["surface"] >= on_street["cube"]
+
+
+def test_a_frame_within_min_motion_of_the_last_mapped_one_is_only_counted(world) -> None:
+    """0.2 m or 1° since the last mapped frame: closer frames leave the field as it is, and the frames
+    mapped are recorded by their place among all frames (what the training clock's counts map to)."""
+    field = NeuralField(0.1, 3)
+    mapper = Mapper(field, _options(iters=2, min_motion=(0.2, 1.0)))
+    skipped = []
+    for x in (0.0, 0.05, 0.15, 0.25, 0.3):
+        scan, pose = _scan(world, x)
+        before = [t.detach().clone() for t in field.features]
+        stats = mapper.update(scan, pose)
+        skipped.append(stats.skipped)
+        if stats.skipped:
+            assert all(torch.equal(a, b) for a, b in zip(before, field.features, strict=True))
+    scan, pose = _scan(world, 0.3)
+    turned = pose.copy()
+    turned[:3, :3] = o3d.geometry.get_rotation_matrix_from_xyz((0.0, 0.0, np.radians(1.5)))
+    skipped.append(mapper.update(scan, turned).skipped)
+    assert skipped == [False, True, True, False, True, False]
+    assert mapper.mapped_frames == [0, 3, 5] and mapper.frames == 3 and field.recency.frame == 3

@@ -17,7 +17,7 @@ from nfslam.errors import InputError
 from nfslam.results import atomic_path
 
 CHECKPOINT = "checkpoint.pt"
-FORMAT = 4  # 2: tables saved without their unused capacity; 3: voxel keys in two sorted runs; 4: rows' training clock
+FORMAT = 5  # 2: tables without unused capacity; 3: voxel keys in two sorted runs; 4: training clock; 5: frames mapped
 
 
 def save_checkpoint(path: Path, state: dict[str, Any]) -> None:

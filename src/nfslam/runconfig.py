@@ -106,6 +106,11 @@ class MappingOptions:
     # height errors of those first steps stay in the whole trajectory.
     first_frame_iters: int = 0
     batch_size: int = 16384  # samples per iteration; 0 = all of the frame's samples
+    # A frame is mapped only once the sensor has moved `min_motion[0]` m or turned `min_motion[1]` degrees
+    # since the last frame mapped ([0, 0]: every frame, the paper). A standing vehicle's scans add nothing
+    # to the map, but training on each of them again lets the map and the pose creep together: each
+    # tracker error is mapped in, and the next scan is tracked against it (see `nfslam.mapping.Mapper`).
+    min_motion: tuple[float, float] = (0.0, 0.0)
     voxel_size: float = 0.2  # m; scan down-sampling before sampling
     dilation: int = 1  # voxels allocated around each newly observed voxel, at every level
     dilation_shape: Literal["cube", "cross"] = "cube"  # all (2d+1)³ neighbours, or along the axes only
@@ -153,6 +158,10 @@ class MappingOptions:
     freeze_decoders_after: int = 10
     replay: ReplayOptions = field(default_factory=ReplayOptions)
     seed: int = 0  # sampling randomness
+
+    def __post_init__(self) -> None:
+        if len(self.min_motion) != 2 or min(self.min_motion) < 0:
+            raise ValueError(f"mapping.min_motion must be [metres, degrees] >= 0, not {list(self.min_motion)}")
 
 
 @dataclass

@@ -154,7 +154,8 @@ def _write_mesh(
     if closer is not None and closer.loops and closer.options.mesh_follows:
         from nfslam.loops.meshfollow import follow_corrections
 
-        m = follow_corrections(m, pipeline.field, np.stack(closer.odometry), closer.poses())
+        mapped = pipeline.mapper.mapped_frames  # the training clock counts mapped frames only
+        m = follow_corrections(m, pipeline.field, np.stack(closer.odometry)[mapped], closer.poses()[mapped])
     outcome.mesh_path = writer.write_mesh(m)
     # A stale file from an earlier semantic run must not stay beside a mesh without classes.
     labels_path = outcome.run_dir / MESH_LABELS

@@ -37,6 +37,7 @@ import torch.nn.functional as F
 
 from nfslam.field import NeuralField
 from nfslam.geometry import transform_points, voxel_downsample, voxel_keys
+from nfslam.geometry.transforms import motion_size
 from nfslam.mapping.columns import gathered_corners
 from nfslam.mapping.frame_adam import FrameAdam
 from nfslam.mapping.replay import ReplayBuffer
@@ -68,6 +69,7 @@ class MapStats:
     labelled: int = 0  # samples with a class (semantics on)
     semantic_loss: float = float("nan")  # semantic loss of the last iteration
     stage_ms: dict[str, float] = field(default_factory=dict)
+    skipped: bool = False  # not mapped: too close to the last frame mapped (`mapping.min_motion`)
 
     @property
     def total_ms(self) -> float:
@@ -129,6 +131,11 @@ class Mapper:
         replay = options.replay
         self.replay = ReplayBuffer(replay.capacity, replay.radius, replay.voxel_size or field.resolution, self.device)
         self.frames = 0
+        self.offered = 0  # frames `update` was called with, mapped or not
+        # Per frame mapped, its place among the frames offered: the training clock counts mapped frames
+        # (`nfslam.field.recency`), and what reads the clock against a trajectory maps its counts through this.
+        self.mapped_frames: list[int] = []
+        self.last_mapped_pose: np.ndarray | None = None
         self._gen = torch.Generator(device=self.device)
         self._gen.manual_seed(options.seed)
         self._cpu_gen = torch.Generator()
@@ -150,6 +157,12 @@ class Mapper:
         opt = self.options
         clock = StageClock(self.device, self.profile)
         stats = MapStats()
+        self.offered += 1
+        if self.too_close(pose):
+            stats.skipped = True
+            return stats
+        self.mapped_frames.append(self.offered - 1)
+        self.last_mapped_pose = np.array(pose, dtype=np.float64)
         scan_t = torch.as_tensor(np.asarray(scan, dtype=np.float32), device=self.device)
         pose_t = torch.as_tensor(np.asarray(pose, dtype=np.float64), device=self.device)
         origin = pose_t[:3, 3].float()
@@ -265,6 +278,20 @@ class Mapper:
         return stats
 
     # -- pieces --------------------------------------------------------------------------------------------
+    def too_close(self, pose: np.ndarray | torch.Tensor) -> bool:
+        """Whether `pose` has moved less than `min_motion` from the last frame mapped (never for the first).
+
+        Why: mapping a scan trains the field to agree with its pose, errors included, and the next scan is
+        tracked against that field. While the vehicle moves, new geometry keeps the two apart; standing
+        still, every scan is the same view, and the map and the pose walk together. Simulated KITTI 07's
+        stop (frames 620-780): the pose sank 10 cm and pitched 0.07° mapping every frame, 3 cm (all of it
+        before the stop) and 0.02° with the stop's scans only tracked, in 56 % of the time."""
+        metres, degrees = self.options.min_motion
+        if self.last_mapped_pose is None or (metres <= 0 and degrees <= 0):
+            return False
+        moved, angle = motion_size(self.last_mapped_pose, np.asarray(pose, dtype=np.float64))
+        return moved < metres and np.degrees(angle) < degrees
+
     def _grow_state(self) -> None:
         """Extend the importance weights (zeros) to newly allocated rows.
 
