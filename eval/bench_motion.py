@@ -12,7 +12,7 @@ where the yaw rate peaks (turnstart4, turnstart6), and single dropped-scan gaps,
 on the straight and one 6× in the middle of the turn (gap_t; gap_not with every frame time hidden, NaN, so
 the prediction cannot scale its step to the interval). kitti1 / kitti3 are the real KITTI 00 tiny scans
 0:25 and 0:25:3 (SemanticKITTI poses), skipped with a note when ../shared/data/kitti00_tiny is absent.
-stop6 brakes to a stop on a straight, stands for 6 s and pulls away: a car waiting at a light.
+stop6 brakes to a stop on a straight, stands for 6 s and pulls away into a curve: a car waiting at a light.
 
 The turn speed of each drive is solved for so that the route's peak yaw change between frames is the
 target (the simulator blends speed and curvature over several metres, so turn_speed / radius is not the
@@ -99,7 +99,8 @@ BASE = SimConfig(
 )
 CURVE_LEGS_M = (60.0, 60.0)  # straight before and after a cruising curve
 CURVE_RAMP_S = 1.0  # the yaw rate ramps in and out over this long (a clothoid's entry)
-STOP_LEGS_M = (40.0, 40.0)  # straight before and after a stop
+STOP_LEGS_M = (40.0, 30.0)  # straight before the stop, and either side of the curve after it
+STOP_CURVE_RADIUS_M = 30.0  # 1.9° per frame at 10 m/s
 STOP_DECEL, STOP_ACCEL = 3.0, 2.0  # m/s²: a normal stop at a light, and pulling away
 console = Console(width=None if sys.stdout.isatty() else 160)
 
@@ -155,21 +156,27 @@ def curve_poses(speed: float, yaw_deg: float) -> tuple[np.ndarray, np.ndarray]:
 
 def stop_poses(speed: float, stand_s: float) -> tuple[np.ndarray, np.ndarray]:
     """(times, (N, 4, 4) sensor poses at 10 Hz) of a straight driven at `speed`, a stop of `stand_s`
-    seconds, and the same straight on; flat, heading along x."""
+    seconds, and a 90° left curve of STOP_CURVE_RADIUS_M after pulling away (a straight alone would leave
+    the SE(3) alignment of the ATE undetermined about its axis); flat."""
     dt = 0.005
     brake, pull = speed / STOP_DECEL, speed / STOP_ACCEL
     before, after = (m / speed for m in STOP_LEGS_M)
-    t = np.arange(0.0, before + brake + stand_s + pull + after, dt)
+    curve = np.pi / 2 * STOP_CURVE_RADIUS_M / speed
+    t = np.arange(0.0, before + brake + stand_s + pull + after + curve + after, dt)
     v = np.full_like(t, speed)
     braking = (t >= before) & (t < before + brake)
     v[braking] = speed - STOP_DECEL * (t[braking] - before)
     v[(t >= before + brake) & (t < before + brake + stand_s)] = 0.0
     going = (t >= before + brake + stand_s) & (t < before + brake + stand_s + pull)
     v[going] = STOP_ACCEL * (t[going] - before - brake - stand_s)
-    x = np.cumsum(v) * dt
+    turning = (t >= t[-1] - after - curve) & (t < t[-1] - after)
+    heading = np.cumsum(np.where(turning, v / STOP_CURVE_RADIUS_M, 0.0)) * dt
+    xy = np.cumsum(v[:, None] * np.stack([np.cos(heading), np.sin(heading)], 1), axis=0) * dt
     pick = np.arange(0, len(t), int(round(1.0 / (FRAME_RATE * dt))))
     poses = np.tile(np.eye(4), (len(pick), 1, 1))
-    poses[:, 0, 3] = x[pick]
+    c, s = np.cos(heading[pick]), np.sin(heading[pick])
+    poses[:, 0, 0], poses[:, 0, 1], poses[:, 1, 0], poses[:, 1, 1] = c, -s, s, c
+    poses[:, :2, 3] = xy[pick]
     return t[pick], poses
 
 
@@ -389,7 +396,7 @@ def build_cells() -> list[Cell]:
         Cell("curve3", "trajectory", "curve3", every(1), {"m_per_frame": 3, "yaw_deg_per_frame": 4}),
         Cell("curve_every2", "trajectory", "stride", every(2), {"stride": 2, "yaw_deg_per_frame": 4, "m_per_frame": 2}),
         Cell("curve_every3", "trajectory", "stride", every(3), {"stride": 3, "yaw_deg_per_frame": 6, "m_per_frame": 3}),
-        # braking to a stop, 6 s standing, pulling away (a trajectory file)
+        # braking to a stop, 6 s standing, pulling away into a curve (a trajectory file)
         Cell("stop6", "trajectory", "stop6", every(1), {"m_per_frame": 1, "stand_s": 6}),
         Cell("kitti1", "kitti tiny", "kitti", every(1, 0, 25), {"frames": "0:25"}),
         Cell("kitti3", "kitti tiny", "kitti", every(3, 0, 25), {"frames": "0:25:3"}),

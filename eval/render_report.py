@@ -250,7 +250,7 @@ def rows_motion(docs: dict[str, dict]) -> list[tuple[str, str, str, str]]:
             f"; on {len(meshes)} of them the mesh from nfslam's poses scores C-L1 ×{min(c_l1):.2f}–{max(c_l1):.2f} "
             f"and F ×{min(f):.2f}–{max(f):.2f} of the mesh from ground-truth poses{seeds_note(meshes)}"
         )
-    what = "motion robustness: yaw rate, speed, vibration, grade, skipped scans, gaps, motion distortion"
+    what = "motion robustness: yaw rate, speed, vibration, grade, skipped scans, gaps, motion distortion, a stop"
     return [(what, result, machine_of(doc), f"`{benchmark_command(doc)}`")]
 
 
