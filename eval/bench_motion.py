@@ -135,6 +135,19 @@ def cruising_turn(speed_mps: float, yaw_deg: float) -> Drive:
     return Drive(yaw_deg=yaw_deg, speed_mps=speed_mps, curve=True)
 
 
+def frame_poses(t: np.ndarray, speed: np.ndarray, heading: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(times, (N, 4, 4) flat sensor poses at FRAME_RATE) of a drive given on the fine clock `t` (evenly
+    spaced) by its speed and heading there: the position integrated on that clock, then sampled."""
+    dt = float(t[1] - t[0])
+    xy = np.cumsum(speed[:, None] * np.stack([np.cos(heading), np.sin(heading)], 1), axis=0) * dt
+    pick = np.arange(0, len(t), int(round(1.0 / (FRAME_RATE * dt))))
+    poses = np.tile(np.eye(4), (len(pick), 1, 1))
+    c, s = np.cos(heading[pick]), np.sin(heading[pick])
+    poses[:, 0, 0], poses[:, 0, 1], poses[:, 1, 0], poses[:, 1, 1] = c, -s, s, c
+    poses[:, :2, 3] = xy[pick]
+    return t[pick], poses
+
+
 def curve_poses(speed: float, yaw_deg: float) -> tuple[np.ndarray, np.ndarray]:
     """(times, (N, 4, 4) sensor poses at 10 Hz) of a straight, a 90° left curve whose yaw rate ramps to
     `yaw_deg` per frame over CURVE_RAMP_S, and a straight; flat, the sensor at the origin's height."""
@@ -145,13 +158,7 @@ def curve_poses(speed: float, yaw_deg: float) -> tuple[np.ndarray, np.ndarray]:
     up = np.clip((t - before) / CURVE_RAMP_S, 0, 1)
     down = np.clip((before + 2 * CURVE_RAMP_S + hold - t) / CURVE_RAMP_S, 0, 1)
     heading = np.cumsum(rate * np.minimum(up, down)) * dt
-    xy = np.cumsum(speed * np.stack([np.cos(heading), np.sin(heading)], 1), axis=0) * dt
-    pick = np.arange(0, len(t), int(round(1.0 / (FRAME_RATE * dt))))
-    poses = np.tile(np.eye(4), (len(pick), 1, 1))
-    c, s = np.cos(heading[pick]), np.sin(heading[pick])
-    poses[:, 0, 0], poses[:, 0, 1], poses[:, 1, 0], poses[:, 1, 1] = c, -s, s, c
-    poses[:, :2, 3] = xy[pick]
-    return t[pick], poses
+    return frame_poses(t, np.full_like(t, speed), heading)
 
 
 def stop_poses(speed: float, stand_s: float) -> tuple[np.ndarray, np.ndarray]:
@@ -171,13 +178,7 @@ def stop_poses(speed: float, stand_s: float) -> tuple[np.ndarray, np.ndarray]:
     v[going] = STOP_ACCEL * (t[going] - before - brake - stand_s)
     turning = (t >= t[-1] - after - curve) & (t < t[-1] - after)
     heading = np.cumsum(np.where(turning, v / STOP_CURVE_RADIUS_M, 0.0)) * dt
-    xy = np.cumsum(v[:, None] * np.stack([np.cos(heading), np.sin(heading)], 1), axis=0) * dt
-    pick = np.arange(0, len(t), int(round(1.0 / (FRAME_RATE * dt))))
-    poses = np.tile(np.eye(4), (len(pick), 1, 1))
-    c, s = np.cos(heading[pick]), np.sin(heading[pick])
-    poses[:, 0, 0], poses[:, 0, 1], poses[:, 1, 0], poses[:, 1, 1] = c, -s, s, c
-    poses[:, :2, 3] = xy[pick]
-    return t[pick], poses
+    return frame_poses(t, v, heading)
 
 
 def write_tum(path: Path, times: np.ndarray, poses: np.ndarray) -> Path:
