@@ -194,8 +194,11 @@ def test_slam_on_the_lap_writes_both_trajectories_and_its_loops(lap_run: Path) -
     run = Run.load(lap_run)
     with open(lap_run / "loops.csv", newline="") as f:
         rows = list(csv.DictReader(f))
-    assert rows and any(r["accepted"] == "1" for r in rows), rows
-    assert all(int(r["node"]) - int(r["place"]) > 30 for r in rows)  # places travelled 40 m ago, 1 m per frame
+    loops = [r for r in rows if r["kind"] == "loop"]
+    assert loops and any(r["accepted"] == "1" for r in loops), rows
+    assert all(int(r["node"]) - int(r["place"]) > 30 for r in loops)  # places travelled 40 m ago, 1 m per frame
+    anchors = [r for r in rows if r["kind"] == "anchor"]  # the kitti preset's, every 20 frames
+    assert anchors and all(int(r["node"]) - int(r["place"]) == 20 for r in anchors)
     assert "loop_ms" in run.timings and run.timings["loop_ms"].sum() > 0
     graph = run.timings["loop_graph_ms"]  # the pose graph's share: solved on the frames that accept a loop
     assert 0 < graph.sum() < run.timings["loop_ms"].sum()

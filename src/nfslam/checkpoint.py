@@ -17,7 +17,8 @@ from nfslam.errors import InputError
 from nfslam.results import atomic_path
 
 CHECKPOINT = "checkpoint.pt"
-FORMAT = 5  # 2: tables without unused capacity; 3: voxel keys in two sorted runs; 4: training clock; 5: frames mapped
+FORMAT = 6  # 2: tables without unused capacity; 3: voxel keys in two sorted runs; 4: training clock; 5: frames mapped;
+# 6: the loop closer's anchors
 
 
 def save_checkpoint(path: Path, state: dict[str, Any]) -> None:

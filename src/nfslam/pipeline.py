@@ -28,6 +28,7 @@ from nfslam.geometry.crop import range_mask
 from nfslam.geometry.deskew import deskew, sweep_motion
 from nfslam.geometry.transforms import motion_size
 from nfslam.loops import LoopCloser
+from nfslam.loops.anchor import FieldAnchors
 from nfslam.mapping import Mapper, MapStats
 from nfslam.runconfig import FieldOptions, RunConfig
 from nfslam.stageclock import StageClock
@@ -122,19 +123,21 @@ class Pipeline:
         self.mapper = Mapper(self.field, config.mapping, profile=profile, semantics=config.semantics)
         self.odometry = None if poses is not None else FieldOdometry(self.field.tracking_view(), config.tracking)
         self.loops = LoopCloser(config.loop_closure) if closing else None
+        every = config.loop_closure.anchor_every
+        self.anchors = FieldAnchors(every) if closing and every else None
 
     def checkpoint_state(self, next_frame: int) -> dict:
-        """What a resumed run needs: the field, the mapper (its generators included), the odometry and the
-        loop closer."""
+        """What a resumed run needs: the field, the mapper (its generators included), the odometry, the
+        loop closer and its anchors."""
         return {
             "next_frame": next_frame, "field": self.field, "mapper": self.mapper, "odometry": self.odometry,
-            "loops": self.loops,
+            "loops": self.loops, "anchors": self.anchors,
         }  # fmt: skip
 
     def restore(self, state: dict) -> int:
         """Continue from `checkpoint_state`; returns the next frame to process."""
         self.field, self.mapper, self.odometry = state["field"], state["mapper"], state["odometry"]
-        self.loops = state.get("loops")
+        self.loops, self.anchors = state.get("loops"), state.get("anchors")
         return int(state["next_frame"])
 
     # -- the steps -----------------------------------------------------------------------------------------
@@ -285,7 +288,24 @@ class Pipeline:
         if self.loops is None:
             return {}
         self.loops.add(pose, points)
+        if self.anchors is not None and self.odometry is not None:
+            self._anchor(points)
         return _prefixed("loop", self.loops.stage_ms)
+
+    def _anchor(self, points: np.ndarray) -> None:
+        """On an anchor frame, track the scan kept `anchor_every` frames before again in the field and hand
+        the constraint to the loop closer; keep this frame's scan for the next (`nfslam.loops.anchor`)."""
+        assert self.anchors is not None and self.loops is not None and self.odometry is not None
+        odometry = self.loops.odometry
+        node = len(odometry) - 1
+        place = self.anchors.due(node)
+        if place is not None:
+            t = time.perf_counter()
+            relative, result = self.anchors.measure(self.odometry.tracker, place, odometry[place], odometry[node])
+            self.loops.stage_ms["anchor"] = (time.perf_counter() - t) * 1000.0  # the tracking; the graph: optimise
+            self.loops.add_anchor(place, relative, result.residual, result.valid_ratio)
+        if self.anchors.keeps(node):
+            self.anchors.keep(node, self.odometry.tracking_points(points, node))
 
     def map_memory_mib(self) -> float:
         """MiB held by the map: the field's tables and indices, the mapper's state (replay included) and

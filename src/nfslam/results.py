@@ -12,7 +12,8 @@ A run lives in `results/<dataset>-<seq>-<method>[-tag]/`:
 - with loop closure: `poses_kitti.txt`/`poses_tum.txt` hold the corrected poses once the run ends (the
   odometry's while it runs), `poses_odometry_kitti.txt`/`poses_odometry_tum.txt` the odometry's, and
   `loops.csv` every loop candidate registered (`node,place,distance,fitness,rmse,correction,accepted,
-  weight`: accepted by verification, then kept (1) or dropped (0) as an outlier by the pose graph);
+  weight,kind`: accepted by verification, then kept (1) or dropped (0) as an outlier by the pose graph;
+  kind `loop`, or `anchor` for the first scan tracked again in the field, `nfslam.loops.anchor`);
 - `run.yaml`: how to re-open the dataset (loader, absolute root, sequence, loader options, frame range
   `[start, stop)`), the method, tag, fully resolved config, package versions, status and times. A run on a
   strided view (`--frames a:b:step`) records the view: `options.frames: a:b:step`, its name
@@ -60,7 +61,7 @@ METRICS = "metrics.json"
 POSES_ODOMETRY_KITTI = "poses_odometry_kitti.txt"
 POSES_ODOMETRY_TUM = "poses_odometry_tum.txt"
 LOOPS = "loops.csv"
-LOOP_COLUMNS = ("node", "place", "distance", "fitness", "rmse", "correction", "accepted", "weight")
+LOOP_COLUMNS = ("node", "place", "distance", "fitness", "rmse", "correction", "accepted", "weight", "kind")
 TIMING_COLUMNS = ("frame", "track_ms", "map_ms", "points", "flags", "map_mib", "loop_ms", "loop_graph_ms")
 STATUSES = ("running", "complete", "interrupted", "failed")
 CHECKPOINT_FILE = "checkpoint.pt"  # nfslam.checkpoint.CHECKPOINT, named here without importing torch

@@ -38,6 +38,7 @@ class RunOutcome:
     checkpoints: int = 0  # how many were written
     checkpoint_bytes: int = 0  # the size of the last one
     loops: int = 0  # loop constraints accepted
+    anchors: int = 0  # anchor constraints accepted (`nfslam.loops.anchor`)
     mesh_path: Path | None = None
     labels_path: Path | None = None  # mesh_labels.npy (semantics on)
     triangles: int = 0
@@ -137,7 +138,8 @@ def _write_loops(outcome: RunOutcome, writer: RunWriter, start: int) -> None:
     closer = outcome.pipeline.loops
     writer.replace_poses(closer.poses())
     write_loops(writer.run_dir, loop_rows(closer, start))
-    outcome.loops = len(closer.loops)
+    outcome.loops = sum(loop.kind == "loop" for loop in closer.loops)
+    outcome.anchors = len(closer.loops) - outcome.loops
 
 
 def _write_mesh(

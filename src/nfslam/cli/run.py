@@ -186,8 +186,11 @@ def _summary(prepared: PreparedRun, outcome: RunOutcome) -> Table:
     if prepared.known is None:
         table.add_row("tracking fall-backs", f"{outcome.flagged} frames (flagged in timings.csv)")
     if pipeline.loops is not None:
-        checks = len(pipeline.loops.checks)
-        table.add_row("loop closures", f"{outcome.loops} accepted of {checks} candidates registered (loops.csv)")
+        checks = sum(c.kind == "loop" for c in pipeline.loops.checks)
+        anchors = f", {outcome.anchors} anchors" if outcome.anchors else ""
+        table.add_row(
+            "loop closures", f"{outcome.loops} accepted of {checks} candidates registered{anchors} (loops.csv)"
+        )
     table.add_row("wall time", f"{outcome.wall_s:.1f} s")
     table.add_row("voxels per level", " / ".join(f"{v:,}" for v in field.num_voxels()) + " (coarse → fine)")
     table.add_row("map memory", f"{pipeline.map_memory_mib():.1f} MiB")

@@ -30,6 +30,7 @@ class LoopCheck:
     rmse: float
     correction: float  # m the registration moved the scan from the corrected guess
     accepted: bool
+    kind: str = "loop"  # or "anchor": an earlier scan tracked again in the field (`add_anchor`)
 
 
 @dataclass
@@ -89,6 +90,24 @@ class LoopCloser:
             self.loops.append(LoopConstraint(place=place, node=node, relative=relative))
             self._optimise()
             self.stage_ms["optimise"] = (time.perf_counter() - t) * 1000.0
+        return check
+
+    def add_anchor(self, place: int, relative: np.ndarray | None, residual: float, valid: float) -> LoopCheck:
+        """An anchor from frame `place` to the newest node: `relative` = T_place_node as the field now puts
+        both (`nfslam.loops.anchor`), or None where the field's tracking of the earlier scan was not trusted.
+        An accepted anchor re-optimises the graph. `residual` (m) and `valid` (the share of the scan's
+        points inside the map) are the tracker's, listed in loops.csv as the rmse and fitness."""
+        node = len(self.odometry) - 1
+        distance = float(np.linalg.norm(self.odometry[node][:3, 3] - self.odometry[place][:3, 3]))
+        expected = np.linalg.inv(self.odometry[place]) @ self.odometry[node]
+        moved = 0.0 if relative is None else float(np.linalg.norm(relative[:3, 3] - expected[:3, 3]))
+        check = LoopCheck(node, place, distance, valid, residual, moved, relative is not None, "anchor")
+        self.checks.append(check)
+        if relative is not None:
+            t = time.perf_counter()
+            self.loops.append(LoopConstraint(place=place, node=node, relative=relative, kind="anchor"))
+            self._optimise()
+            self.stage_ms["optimise"] = self.stage_ms.get("optimise", 0.0) + (time.perf_counter() - t) * 1000.0
         return check
 
     # -- the steps -------------------------------------------------------------------------------------

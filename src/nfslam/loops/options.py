@@ -44,6 +44,13 @@ class LoopOptions:
     # A loop the optimum disagrees with beyond this chi-square quantile (6 dof, in units of loop_sigma) is
     # an outlier, dropped by the graduated non-convexity solver (about 4 sigma at 0.99)
     inlier_probability: float = 0.99
+    # Frames between anchors (`nfslam.loops.anchor`; 0: none): every N frames the field tracks again the
+    # scan it tracked N frames before, and where the map has moved since, the pose graph takes the motion
+    # out of the trajectory. Shorter than the field forgets (`field.forget_after`).
+    anchor_every: int = 0
+    # Standard deviations of an anchor (translation m, rotation rad): the field tracker's accuracy on one
+    # scan (about 0.004°, a few mm), tighter than a loop's ICP, so the tilt it measures is taken whole.
+    anchor_sigma: list[float] = field(default_factory=lambda: [0.01, 0.0002])
     # The run's mesh is moved onto the corrected trajectory (`nfslam.loops.meshfollow`): each vertex by the
     # correction of the frame that last trained it. The field itself stays where the odometry built it.
     mesh_follows: bool = True
@@ -53,5 +60,9 @@ class LoopOptions:
             raise ValueError("loop_closure: keyframe_distance and voxel_size must be > 0, check_every >= 1")
         if not self.icp_distances or min(self.icp_distances) <= 0:
             raise ValueError("loop_closure.icp_distances must be a non-empty list of distances > 0")
-        if len(self.odometry_sigma) != 2 or len(self.loop_sigma) != 2:
-            raise ValueError("loop_closure: odometry_sigma and loop_sigma are [translation m, rotation rad]")
+        if len(self.odometry_sigma) != 2 or len(self.loop_sigma) != 2 or len(self.anchor_sigma) != 2:
+            raise ValueError(
+                "loop_closure: odometry_sigma, loop_sigma and anchor_sigma are [translation m, rotation rad]"
+            )
+        if self.anchor_every < 0:
+            raise ValueError(f"loop_closure.anchor_every must be >= 0 (0: no anchors), not {self.anchor_every}")

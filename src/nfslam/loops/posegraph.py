@@ -19,6 +19,7 @@ class LoopConstraint:
     place: int  # node of the earlier place
     node: int  # node of the scan that closed the loop
     relative: np.ndarray  # 4×4 T_place_node, as registration measured it
+    kind: str = "loop"  # "loop" (registration, `loop_sigma`) or "anchor" (`nfslam.loops.anchor`, `anchor_sigma`)
 
 
 def orthonormal(poses: np.ndarray) -> np.ndarray:
@@ -62,9 +63,9 @@ def optimise(
     relative = np.linalg.inv(odometry[:-1]) @ odometry[1:]
     for i, step in enumerate(relative):  # one factor per frame: the graph's construction, not a hot path
         graph.add(gtsam.BetweenFactorPose3(i, i + 1, gtsam.Pose3(step), odometry_noise))
-    loop_noise = _noise(options.loop_sigma)
+    noise = {"loop": _noise(options.loop_sigma), "anchor": _noise(options.anchor_sigma)}
     for loop in loops:
-        graph.add(gtsam.BetweenFactorPose3(loop.place, loop.node, gtsam.Pose3(loop.relative), loop_noise))
+        graph.add(gtsam.BetweenFactorPose3(loop.place, loop.node, gtsam.Pose3(loop.relative), noise[loop.kind]))
     for i, pose in enumerate(initial):
         values.insert(i, gtsam.Pose3(pose))
     params = gtsam.GncLMParams()

@@ -32,7 +32,7 @@ def loop_rows(closer: LoopCloser, first: int) -> list[tuple]:
     weights = iter(closer.weights.tolist())
     return [
         (first + c.node, first + c.place, f"{c.distance:.3f}", f"{c.fitness:.4f}", f"{c.rmse:.4f}",
-         f"{c.correction:.3f}", int(c.accepted), f"{next(weights):g}" if c.accepted else "")
+         f"{c.correction:.3f}", int(c.accepted), f"{next(weights):g}" if c.accepted else "", c.kind)
         for c in closer.checks
     ]  # fmt: skip
 
