@@ -13,7 +13,9 @@ A run lives in `results/<dataset>-<seq>-<method>[-tag]/`:
   odometry's while it runs), `poses_odometry_kitti.txt`/`poses_odometry_tum.txt` the odometry's, and
   `loops.csv` every loop candidate registered (`node,place,distance,fitness,rmse,correction,accepted,
   weight,kind`: accepted by verification, then kept (1) or dropped (0) as an outlier by the pose graph;
-  kind `loop`, or `anchor` for the first scan tracked again in the field, `nfslam.loops.anchor`);
+  kind `loop`, or `anchor` for an earlier scan tracked again in the field, `nfslam.loops.anchor`), and
+  with anchors `anchors.csv`, each anchor's measurement (frames, the tracker's fit, T_place_node), which
+  `nfslam close-loops` replays as measured;
 - `run.yaml`: how to re-open the dataset (loader, absolute root, sequence, loader options, frame range
   `[start, stop)`), the method, tag, fully resolved config, package versions, status and times. A run on a
   strided view (`--frames a:b:step`) records the view: `options.frames: a:b:step`, its name
@@ -61,7 +63,12 @@ METRICS = "metrics.json"
 POSES_ODOMETRY_KITTI = "poses_odometry_kitti.txt"
 POSES_ODOMETRY_TUM = "poses_odometry_tum.txt"
 LOOPS = "loops.csv"
+ANCHORS = "anchors.csv"
 LOOP_COLUMNS = ("node", "place", "distance", "fitness", "rmse", "correction", "accepted", "weight", "kind")
+# anchors.csv: each anchor's measurement (`nfslam.loops.anchor`), which a replay of the run's loops cannot
+# make again without the field: frames, the tracker's fit, and T_place_node row-major (3×4; empty if refused)
+ANCHOR_POSE = tuple(f"t{r}{c}" for r in range(3) for c in range(4))
+ANCHOR_COLUMNS = ("node", "place", "fitness", "rmse", "accepted", *ANCHOR_POSE)
 TIMING_COLUMNS = ("frame", "track_ms", "map_ms", "points", "flags", "map_mib", "loop_ms", "loop_graph_ms")
 STATUSES = ("running", "complete", "interrupted", "failed")
 CHECKPOINT_FILE = "checkpoint.pt"  # nfslam.checkpoint.CHECKPOINT, named here without importing torch
@@ -404,6 +411,35 @@ def write_corrected_poses(run_dir: Path, sequence: Sequence, first: int, poses: 
         if not (run_dir / odometry).is_file():
             atomic_write_text(run_dir / odometry, (run_dir / name).read_text())
         atomic_write_text(run_dir / name, text)
+
+
+def write_anchors(run_dir: Path, rows: list[tuple]) -> Path:
+    """`anchors.csv`: one row per anchor measured, in `ANCHOR_COLUMNS` order (atomically)."""
+    out = io.StringIO()
+    writer = csv.writer(out, lineterminator="\n")
+    writer.writerow(ANCHOR_COLUMNS)
+    writer.writerows(rows)
+    path = Path(run_dir) / ANCHORS
+    atomic_write_text(path, out.getvalue())
+    return path
+
+
+def read_anchors(run_dir: Path) -> list[dict[str, Any]]:
+    """`anchors.csv`'s rows (none where the run measured no anchor): frames, fit, and the 4×4 relative
+    pose (None where the anchor was refused)."""
+    path = Path(run_dir) / ANCHORS
+    if not path.is_file():
+        return []
+    rows = []
+    with open(path, newline="") as f:
+        for r in csv.DictReader(f):
+            relative = None
+            if r["accepted"] == "1":
+                relative = np.eye(4)
+                relative[:3] = np.array([float(r[k]) for k in ANCHOR_POSE]).reshape(3, 4)
+            rows.append({"node": int(r["node"]), "place": int(r["place"]), "fitness": float(r["fitness"]),
+                         "rmse": float(r["rmse"]), "relative": relative})  # fmt: skip
+    return rows
 
 
 def write_loops(run_dir: Path, rows: list[tuple]) -> Path:

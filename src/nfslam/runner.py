@@ -131,13 +131,15 @@ class CheckpointClock:
 
 
 def _write_loops(outcome: RunOutcome, writer: RunWriter, start: int) -> None:
-    """The corrected poses as the run's (the odometry's kept beside) and loops.csv, in frame numbers."""
-    from nfslam.loops.replay import loop_rows
-    from nfslam.results import write_loops
+    """The corrected poses as the run's (the odometry's kept beside), loops.csv and anchors.csv, in frame numbers."""
+    from nfslam.loops.replay import anchor_rows, loop_rows
+    from nfslam.results import write_anchors, write_loops
 
     closer = outcome.pipeline.loops
     writer.replace_poses(closer.poses())
     write_loops(writer.run_dir, loop_rows(closer, start))
+    if outcome.pipeline.anchors is not None:
+        write_anchors(writer.run_dir, anchor_rows(closer, start))
     outcome.loops = sum(loop.kind == "loop" for loop in closer.loops)
     outcome.anchors = len(closer.loops) - outcome.loops
 

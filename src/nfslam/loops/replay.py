@@ -13,7 +13,7 @@ from nfslam.config import from_dict
 from nfslam.geometry.crop import range_mask
 from nfslam.loops.closer import LoopCloser
 from nfslam.loops.options import LoopOptions
-from nfslam.results import POSES_ODOMETRY_KITTI, Run, write_corrected_poses, write_loops
+from nfslam.results import POSES_ODOMETRY_KITTI, Run, read_anchors, write_corrected_poses, write_loops
 
 
 @dataclass
@@ -35,6 +35,18 @@ def loop_rows(closer: LoopCloser, first: int) -> list[tuple]:
          f"{c.correction:.3f}", int(c.accepted), f"{next(weights):g}" if c.accepted else "", c.kind)
         for c in closer.checks
     ]  # fmt: skip
+
+
+def anchor_rows(closer: LoopCloser, first: int) -> list[tuple]:
+    """anchors.csv's rows (results.ANCHOR_COLUMNS) of the closer's anchors, with frame numbers from `first`."""
+    relatives = iter(loop.relative for loop in closer.loops if loop.kind == "anchor")
+    rows = []
+    for c in closer.checks:
+        if c.kind != "anchor":
+            continue
+        pose = [repr(float(v)) for v in next(relatives)[:3].reshape(-1)] if c.accepted else [""] * 12
+        rows.append((first + c.node, first + c.place, repr(c.fitness), repr(c.rmse), int(c.accepted), *pose))
+    return rows
 
 
 def _range(run: Run) -> tuple[float, float]:
@@ -67,10 +79,17 @@ def close_run_loops(
     low, high = _range(run)
     closer = LoopCloser(options)
     first = run.frames[0]
+    # The run's anchors were measured in its field, which a replay does not have: they are replayed as
+    # measured, at their frames, after the frame's loop search as in the run.
+    anchors: dict[int, list[dict]] = {}
+    for a in read_anchors(run.run_dir):
+        anchors.setdefault(a["node"] - first, []).append(a)
     total = 0.0
     for k, pose in enumerate(odometry):
         points = sequence[first + k].points
         closer.add(pose, points[range_mask(points, low, high)])
+        for a in anchors.get(k, []):
+            closer.add_anchor(a["place"] - first, a["relative"], a["rmse"], a["fitness"])
         total += sum(closer.stage_ms.values())
         if progress is not None:
             progress(k + 1, len(odometry))
