@@ -413,15 +413,19 @@ def write_corrected_poses(run_dir: Path, sequence: Sequence, first: int, poses: 
         atomic_write_text(run_dir / name, text)
 
 
-def write_anchors(run_dir: Path, rows: list[tuple]) -> Path:
-    """`anchors.csv`: one row per anchor measured, in `ANCHOR_COLUMNS` order (atomically)."""
+def _write_csv(path: Path, columns: tuple[str, ...], rows: list[tuple]) -> Path:
+    """A header of `columns`, then `rows`, written atomically."""
     out = io.StringIO()
     writer = csv.writer(out, lineterminator="\n")
-    writer.writerow(ANCHOR_COLUMNS)
+    writer.writerow(columns)
     writer.writerows(rows)
-    path = Path(run_dir) / ANCHORS
     atomic_write_text(path, out.getvalue())
     return path
+
+
+def write_anchors(run_dir: Path, rows: list[tuple]) -> Path:
+    """`anchors.csv`: one row per anchor measured, in `ANCHOR_COLUMNS` order (atomically)."""
+    return _write_csv(Path(run_dir) / ANCHORS, ANCHOR_COLUMNS, rows)
 
 
 def read_anchors(run_dir: Path) -> list[dict[str, Any]]:
@@ -444,13 +448,7 @@ def read_anchors(run_dir: Path) -> list[dict[str, Any]]:
 
 def write_loops(run_dir: Path, rows: list[tuple]) -> Path:
     """`loops.csv`: one row per loop candidate registered, in `LOOP_COLUMNS` order (atomically)."""
-    out = io.StringIO()
-    writer = csv.writer(out, lineterminator="\n")
-    writer.writerow(LOOP_COLUMNS)
-    writer.writerows(rows)
-    path = Path(run_dir) / LOOPS
-    atomic_write_text(path, out.getvalue())
-    return path
+    return _write_csv(Path(run_dir) / LOOPS, LOOP_COLUMNS, rows)
 
 
 def ending_status(exc: BaseException | None) -> str:
