@@ -299,22 +299,21 @@ class NeuralField(nn.Module):
     def corner_inputs_of(self, corner_features: torch.Tensor, weights: torch.Tensor) -> torch.Tensor:
         """MLP input from the corner features (Q, 8, F) and trilinear weights (Q, 8): the weighted
         features concatenated (Q, 8F), or summed (Q, F) = plain trilinear interpolation."""
-        z = corner_features * weights[..., None]
+        return self.combined(corner_features * weights[..., None])
+
+    def combined(self, weighted: torch.Tensor) -> torch.Tensor:
+        """MLP input from weighted corner features (Q, 8, F): concatenated (Q, 8F) or summed (Q, F)."""
         if self.corner_inputs == "concat":
-            return z.reshape(z.shape[0], -1)
-        return z.sum(dim=1)
+            return weighted.reshape(weighted.shape[0], -1)
+        return weighted.sum(dim=1)
 
     def decode(self, level: int, corner_features: torch.Tensor, weights: torch.Tensor) -> torch.Tensor:
         """Level `level`'s raw output (Q, 1 + extra) for gathered corner features and weights."""
         return self.decoders[level](self.corner_inputs_of(corner_features, weights))
 
-    def decode_gathered(self, level: int, gathered: torch.Tensor, weights: torch.Tensor) -> torch.Tensor:
-        """`decode` for corner features gathered column-major, (F, Q, 8) (`nfslam.mapping.columns`): the
-        weighting runs in that layout and one copy puts the inputs in the decoder's (corner, feature) order."""
-        z = gathered * weights
-        if self.corner_inputs == "concat":
-            return self.decoders[level](z.permute(1, 2, 0).reshape(z.shape[1], -1))
-        return self.decoders[level](z.sum(dim=2).T)
+    def decode_weighted(self, level: int, weighted: torch.Tensor) -> torch.Tensor:
+        """`decode` for corner features already weighted, (Q, 8, F) (`nfslam.mapping.columns`)."""
+        return self.decoders[level](self.combined(weighted))
 
     def decode_semantic(self, level: int, corner_features: torch.Tensor, weights: torch.Tensor) -> torch.Tensor:
         """Level `level`'s semantic output (Q, semantic_dim) for gathered semantic corner features."""

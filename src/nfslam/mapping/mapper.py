@@ -38,7 +38,7 @@ import torch.nn.functional as F
 from nfslam.field import NeuralField
 from nfslam.geometry import transform_points, voxel_downsample, voxel_keys
 from nfslam.geometry.transforms import motion_size
-from nfslam.mapping.columns import gathered_corners
+from nfslam.mapping.columns import weighted_corners
 from nfslam.mapping.frame_adam import FrameAdam
 from nfslam.mapping.replay import ReplayBuffer
 from nfslam.mapping.sampler import (
@@ -375,7 +375,7 @@ class Mapper:
         opt, field_ = self.options, self.field
         n_levels = field_.num_levels
         train_decoders = not (opt.freeze_decoders_after and self.frames >= opt.freeze_decoders_after)
-        # Frame-local tables are (F, U): column-major, for the fast backward of `gather_columns`.
+        # Frame-local tables are (F, U): column-major, for the fast backward of `weighted_corners`.
         local = [
             field_.features[k].detach()[lv.rows].T.contiguous().requires_grad_(True) for k, lv in enumerate(levels)
         ]
@@ -422,7 +422,7 @@ class Mapper:
                     lv = levels[k]
                     shuffled[k] = tuple(t.index_select(0, perm) for t in (lv.local, lv.weights, lv.found))
                 corners, weights, found = (t[window] for t in shuffled[k])
-                out = field_.decode_gathered(k, gathered_corners(local[k], corners), weights)[:, 0]
+                out = field_.decode_weighted(k, weighted_corners(local[k], corners, weights))[:, 0]
                 pred = pred + out * found
             loss = self._map_loss(pred, shuffled_target[window])
             total = loss if sem is None else loss + sem.loss(active)
