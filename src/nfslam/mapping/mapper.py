@@ -398,7 +398,7 @@ class Mapper:
         n = target.shape[0]
         batch = n if opt.batch_size <= 0 else min(opt.batch_size, n)
         cursor = n  # forces a fresh permutation at the first iteration
-        loss_value = float("nan")
+        last_loss: torch.Tensor | None = None
         clock.lap("setup")
         iters = self.frame_iters()
         for it in range(iters):
@@ -416,14 +416,14 @@ class Mapper:
             window = slice(cursor, cursor + batch)
             cursor += batch
             active = self.active_levels(it, iters)
-            pred = target.new_zeros(batch)
+            pred: torch.Tensor | None = None
             for k in range(active):
                 if k not in shuffled:
                     lv = levels[k]
                     shuffled[k] = tuple(t.index_select(0, perm) for t in (lv.local, lv.weights, lv.found))
                 corners, weights, found = (t[window] for t in shuffled[k])
                 out = field_.decode_weighted(k, weighted_corners(local[k], corners, weights))[:, 0]
-                pred = pred + out * found
+                pred = out * found if pred is None else pred + out * found
             loss = self._map_loss(pred, shuffled_target[window])
             total = loss if sem is None else loss + sem.loss(active)
             total.backward()
@@ -440,8 +440,9 @@ class Mapper:
                     g.addcmul_(reg[k], local[k].detach() - anchor[k])
             adam.step()
             adam.zero_grad()
-            loss_value = float(loss.detach())
+            last_loss = loss.detach()  # read once after the loop: a read per iteration waits for a GPU
             clock.lap("optimizer")
+        loss_value = float("nan") if last_loss is None else float(last_loss)
         with torch.no_grad():
             for k, lv in enumerate(levels):
                 field_.features[k][lv.rows] = local[k].detach().T
