@@ -59,6 +59,7 @@ loop_closure:
   # Every 20 frames the field tracks again the scan it tracked 20 frames before; where the map has moved
   # under the tracker since (the young map's MLPs training, a turn's rows retrained), the scan lands
   # elsewhere, and the pose graph takes that motion out of the trajectory (`nfslam.loops.anchor`).
-  # Simulated town, 564 frames: ATE 0.025 -> 0.013 m, 13.7 -> 2.5 cm RMS off the ground truth without
-  # alignment. Every 10 frames rolled the first turn by 0.05°; every 20 costs one tracking per 20 frames.
+  # Simulated town, 564 frames: ATE 0.025 -> 0.013 m, 13.7 -> 2.2 cm RMS off the ground truth without
+  # alignment; simulated 07, 1101 frames: ATE 0.031 -> 0.011 m, 5.9 -> 3.7 cm (`anchor_sigma`'s default).
+  # Every 10 frames rolled the town's first turn by 0.05°; every 20 costs one tracking per 20 frames.
   anchor_every: 20

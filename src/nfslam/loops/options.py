@@ -48,9 +48,14 @@ class LoopOptions:
     # scan it tracked N frames before, and where the map has moved since, the pose graph takes the motion
     # out of the trajectory. Shorter than the field forgets (`field.forget_after`).
     anchor_every: int = 0
-    # Standard deviations of an anchor (translation m, rotation rad): the field tracker's accuracy on one
-    # scan (about 0.004°, a few mm), tighter than a loop's ICP, so the tilt it measures is taken whole.
-    anchor_sigma: list[float] = field(default_factory=lambda: [0.01, 0.0002])
+    # Standard deviations of an anchor (translation m, rotation rad). Measured against the ground truth,
+    # an anchor is off by about 4 mm and 0.0002 rad (simulated 07), but those errors add up along the chain
+    # of anchors, and a chain that stiff bends so little under the loops that what it gathered stays in the
+    # trajectory (07, 1101 frames: 8.1 cm RMS off the ground truth without alignment, 5.9 cm without
+    # anchors). Five times that rotation is still a ninth of the odometry's over the same 20 frames (0.002
+    # rad per frame), so the young map's tilt (about 0.001 rad) is still taken out, and the loops bend the
+    # chain where they close: 3.7 cm on 07.
+    anchor_sigma: list[float] = field(default_factory=lambda: [0.02, 0.001])
     # The run's mesh is moved onto the corrected trajectory (`nfslam.loops.meshfollow`): each vertex by the
     # correction of the frame that last trained it. The field itself stays where the odometry built it.
     mesh_follows: bool = True
