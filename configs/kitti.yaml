@@ -3,11 +3,11 @@
 base: fast
 field:
   resolution: 0.25          # m; the paper's finest level for street scenes
-  # Frames after which a part of the map no scan has trained is left out of tracking and rebuilt by the
-  # scans that see it again: a revisit goes to the loop closer instead of the tracker jumping onto the
-  # drifted old pass, a jump the pose graph would take for motion. Longer than a street stays in view
-  # (~100 frames). Simulated 05 (2761 frames, loop closure on): ATE 0.283 -> 0.092 m. Off without loop
-  # closure, where that jump is the only correction a revisit gets.
+  # Frames after which a part of the map no scan has trained is left out of tracking and refitted by the
+  # scans that see it again (`mapping.stale_rows`): a revisit goes to the loop closer instead of the
+  # tracker jumping onto the drifted old pass, a jump the pose graph would take for motion. Longer than a
+  # street stays in view (~100 frames). Simulated 05 (2761 frames, loop closure on): ATE 0.283 -> 0.092
+  # m. Off without loop closure, where that jump is the only correction a revisit gets.
   forget_after: 150
 mapping:
   # Adam iterations per frame, coarse to fine. Fewer leave the newest parts of the map under-fitted (the

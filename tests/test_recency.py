@@ -4,6 +4,7 @@ from the scans that see them again, instead of blended with what a drifted pose 
 from __future__ import annotations
 
 import copy
+import dataclasses
 from pathlib import Path
 
 import numpy as np
@@ -75,17 +76,20 @@ def test_tracking_leaves_a_stale_street_out_and_the_map_keeps_it(world, mapped) 
 
 def test_a_revisited_stale_street_is_rebuilt_from_the_new_scan_not_blended(world, mapped) -> None:  # noqa: F811
     """Street A scanned again from a pose 0.3 m too high (the odometry drifted on the way round): with the
-    clock the field there follows the new scan; without it, the new scan is blended into the old fit."""
+    clock the field there follows the new scan, from new values or from its kept ones without their
+    importance; without it, the new scan is blended into the old fit."""
     scan_a, pose_a = _scan(world, 0.0)
     drifted = pose_a.copy()
     drifted[2, 3] += 0.3
     errors = {}
-    for forget_after in (0, 2):
+    for forget_after, stale_rows in ((0, "reset"), (2, "reset"), (2, "keep")):
         field, mapper = copy.deepcopy(mapped[forget_after])
+        mapper.options = dataclasses.replace(mapper.options, stale_rows=stale_rows)
         stats = mapper.update(scan_a, drifted)
         assert (sum(stats.refreshed) > 0) == (forget_after > 0)
-        errors[forget_after] = float(field.sdf(_probe(scan_a, drifted))[0].detach().abs().mean())
-    assert errors[2] < 0.75 * errors[0]  # measured: 0.026 m against 0.042 m
+        errors[forget_after, stale_rows] = float(field.sdf(_probe(scan_a, drifted))[0].detach().abs().mean())
+    assert errors[2, "reset"] < 0.75 * errors[0, "reset"]  # measured: 0.028 m against 0.041 m
+    assert errors[2, "keep"] < 0.9 * errors[0, "reset"]  # kept values, no importance: 0.035 m after one frame
 
 
 def test_the_clock_is_checkpointed_with_the_rows_in_use_only(mapped) -> None:

@@ -156,6 +156,13 @@ class MappingOptions:
     # keep adapting to new streets, streets mapped long ago drift (catastrophic forgetting that no feature
     # regulariser can stop); SHINE-Mapping freezes its decoder the same way.
     freeze_decoders_after: int = 10
+    # What a scan that trains a stale row again (`field.forget_after`) does with it: "keep" keeps its
+    # values and drops its importance, so the scans that see the place now refit it freely, starting from
+    # the old pass; "reset" gives it new initial values. A reset row also changes every voxel that shares
+    # its corner, and the untouched voxels beside a revisited strip lose their surface: simulated town (564
+    # frames, kitti preset) mesh C-L1 7.31 -> 6.97 cm (6.29 with ground-truth poses), ATE 0.013 -> 0.010 m;
+    # simulated 05 (2761 frames) ATE 0.024 -> 0.020 m.
+    stale_rows: Literal["reset", "keep"] = "keep"
     replay: ReplayOptions = field(default_factory=ReplayOptions)
     seed: int = 0  # sampling randomness
 

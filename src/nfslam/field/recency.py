@@ -11,9 +11,10 @@ With `forget_after` N > 0 the field keeps, per row of every level, the mapping f
 
 - tracking (`CurrentMap`) leaves out every voxel with a corner row not trained in the last N frames, so it
   follows the map the recent scans made, as KISS-ICP's local map does;
-- mapping starts such a row afresh when a scan trains it again (`NeuralField.refresh`), so a revisited
-  street is rebuilt from the scans that see it now instead of blended with the drifted old pass; the loop
-  closer's pose graph, not the tracker, reconciles the two passes.
+- mapping drops such a row's importance when a scan trains it again (and with `mapping.stale_rows: reset`
+  its values too, `NeuralField.refresh`), so a revisited street is refitted to the scans that see it now
+  instead of held to the drifted old pass; the loop closer's pose graph, not the tracker, reconciles the
+  two passes.
 
 Rows never trained (allocated in the dilation band, no sample yet) count as current: within N frames of
 its start a run tracks exactly as without the clock.

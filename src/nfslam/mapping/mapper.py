@@ -307,15 +307,17 @@ class Mapper:
                 self.importance[k] = grown
 
     def _refresh_stale(self, levels: list[_LevelData]) -> list[int]:
-        """Start afresh the rows this frame trains that no frame has trained for `field.forget_after` frames
-        (new values, no importance): they were fitted at a pose the odometry has drifted from since, and the
-        scans that see the place now rebuild it (`nfslam.field.recency`). Returns the count per level."""
+        """Free the rows this frame trains that no frame has trained for `field.forget_after` frames: they
+        were fitted at a pose the odometry has drifted from since, so their importance goes, and the scans
+        that see the place now refit them (`nfslam.field.recency`); with `stale_rows: reset` their values
+        start afresh too. Returns the count per level."""
         if not self.field.recency.enabled:
             return []
         counts = []
         for k, lv in enumerate(levels):
             rows = lv.rows[self.field.recency.stale(k, lv.rows)]
-            self.field.refresh(k, rows)
+            if self.options.stale_rows == "reset":
+                self.field.refresh(k, rows)
             self.importance[k][rows] = 0.0
             counts.append(int(rows.numel()))
         return counts
