@@ -161,7 +161,8 @@ class MappingOptions:
     # the old pass; "reset" gives it new initial values. A reset row also changes every voxel that shares
     # its corner, and the untouched voxels beside a revisited strip lose their surface: simulated town (564
     # frames, kitti preset) mesh C-L1 7.31 -> 6.97 cm (6.29 with ground-truth poses), ATE 0.013 -> 0.010 m;
-    # simulated 05 (2761 frames) ATE 0.024 -> 0.020 m.
+    # simulated 05 (2761 frames) ATE 0.024 -> 0.020 m. Single draws: with mapping seed 1 the town's mesh
+    # reads 7.89 cm, about as with "reset" (8.00).
     stale_rows: Literal["reset", "keep"] = "keep"
     replay: ReplayOptions = field(default_factory=ReplayOptions)
     seed: int = 0  # sampling randomness
