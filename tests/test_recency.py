@@ -1,5 +1,5 @@
-"""Rows' training clock (`field.forget_after`): stale parts of the map are left out of tracking and rebuilt
-from the scans that see them again, instead of blended with what a drifted pose made of them long ago."""
+"""Rows' training clock (`field.forget_after`): stale parts of the map are left out of tracking and refitted
+to the scans that see them again, instead of held to what a drifted pose made of them long ago."""
 
 from __future__ import annotations
 

@@ -77,7 +77,7 @@ class FieldOptions:
     feature_std: float = 0.01  # std of the random initial features
     seed: int = 0  # initial features and MLP weights
     # Frames after which a feature row no scan has trained again is stale: tracking leaves its voxels out,
-    # and a scan that trains it again starts it afresh (`nfslam.field.recency`), so revisits are reconciled
+    # and a scan that trains it again refits it (`mapping.stale_rows`), so revisits are reconciled
     # by the loop closer, not by the tracker jumping onto the old pass. 0: the whole map is always current
     # (the kitti preset: 150). Only while loop closure runs (`pipeline.field_options`): without a loop
     # closer the jump onto the old pass is the only correction a revisit gets.

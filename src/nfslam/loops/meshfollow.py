@@ -4,7 +4,7 @@ Why: the field is fixed in the world frame the odometry built it in, so a mesh e
 street where the odometry was when it mapped it, whatever the pose graph found afterwards (simulated 07,
 1101 frames: the odometry up to 0.75 m off in height, the corrected poses 0.24 m). Each part of the map
 was last trained by one frame, which the field's training clock records (`nfslam.field.recency`; with
-forgetting on, a revisited street is rebuilt by the scans that see it again rather than blended with the
+forgetting on, a revisited street is refitted by the scans that see it again rather than held to the
 old pass). Moving each vertex by that frame's correction, ΔT_k = T_corrected,k · T_odometry,k⁻¹, puts
 the surface where the corrected pose of the scan that made it says. Corrections change slowly along the
 route, so neighbouring vertices move alike; where two passes meet, a seam shows what the graph could not

@@ -63,7 +63,7 @@ class MapStats:
     samples: int = 0  # training samples inside the map
     samples_by_kind: dict[str, int] = field(default_factory=dict)
     replayed: int = 0  # replay points added this frame
-    refreshed: list[int] = field(default_factory=list)  # stale rows started afresh, per level
+    refreshed: list[int] = field(default_factory=list)  # stale rows freed (`_refresh_stale`), per level
     new_corners: list[int] = field(default_factory=list)
     loss: float = float("nan")  # map loss of the last iteration
     labelled: int = 0  # samples with a class (semantics on)
