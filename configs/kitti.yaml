@@ -54,7 +54,12 @@ tracking:
   # than the default 0.3 % at the same accuracy; 3 % tracks the simulated town less well.
   converged_gain: 0.015
   voxel_size: 0.6           # m; scan down-sampling before tracking
-  max_points: 3000          # points per scan: more are slower and no more accurate, fewer less robust
+  # Points per scan (of the down-sampled ones). Each frame's pose error is mapped in and the next scan is
+  # tracked against it, so the height drifts as a random walk whose step is the tracker's noise; more
+  # points shrink that step. Simulated town, 564 frames, mapping seeds 0 / 1, 3000 -> 8000 points: RMS
+  # off the ground truth without alignment 2.3 / 4.7 -> 1.7 / 3.5 cm, ATE 0.010 / 0.012 -> 0.007 /
+  # 0.007 m, own-pose mesh C-L1 6.97 / 7.89 -> 6.93 / 7.57 cm; tracking costs ~20 % more.
+  max_points: 8000
 loop_closure:
   # Every 20 frames the field tracks again the scan it tracked 20 frames before; where the map has moved
   # under the tracker since (the young map's MLPs training, a turn's rows retrained), the scan lands
