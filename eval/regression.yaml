@@ -3,7 +3,7 @@
 # when a figure exceeds its bound. Measured with `pytest -s tests/test_regression.py` (deterministic):
 #   sim_tiny 0:25 (tiny preset):     ATE 0.0103 m, mesh Chamfer-L1 0.128 m, F-score 57.8 % (vs gt_mesh.ply,
 #                                    sampled at 400 points per m²; the ground truth is what all 40 frames saw)
-#   kitti_tiny 0:25 (kitti preset):  ATE 0.0157 m against the SemanticKITTI poses (KISS-ICP: 0.031 m,
+#   kitti_tiny 0:25 (kitti preset):  ATE 0.0177 m against the SemanticKITTI poses (KISS-ICP: 0.031 m,
 #                                    GenZ-ICP 0.021 m, ICP: 0.132 m; the tiny preset: 0.0243 m in 1.6x the time)
 # sim_tiny runs 25 of the sequence's 40 frames and KITTI its own preset, so that the suite stays under
 # 10 minutes on a slow 2-core machine.
