@@ -58,7 +58,8 @@ tracking:
   # tracked against it, so the height drifts as a random walk whose step is the tracker's noise; more
   # points shrink that step. Simulated town, 564 frames, mapping seeds 0 / 1, 3000 -> 8000 points: RMS
   # off the ground truth without alignment 2.3 / 4.7 -> 1.7 / 3.5 cm, ATE 0.010 / 0.012 -> 0.007 /
-  # 0.007 m, own-pose mesh C-L1 6.97 / 7.89 -> 6.93 / 7.57 cm; tracking costs ~20 % more.
+  # 0.007 m, own-pose mesh C-L1 6.97 / 7.89 -> 6.93 / 7.57 cm. Tracking costs 25 % (town) to 55 %
+  # (KITTI tiny) more, a frame up to 6 % (eval/bench_profile.py --preset, both in one run).
   max_points: 8000
 loop_closure:
   # Every 20 frames the field tracks again the scan it tracked 20 frames before; where the map has moved
