@@ -7,6 +7,7 @@ and tracks the others against it, so the pose stays where the vehicle stands.
 
 from __future__ import annotations
 
+from functools import cache
 from pathlib import Path
 
 import numpy as np
@@ -33,6 +34,7 @@ def standing(kitti_tiny: Path, tmp_path_factory: pytest.TempPathFactory) -> Path
     return folder
 
 
+@cache  # both tests need the preset's run: it is made once
 def _last_pose_moved(folder: Path, min_motion: tuple[float, float]) -> tuple[float, float, Pipeline]:
     cfg = load_run_config("kitti", {"mapping": {"min_motion": list(min_motion)}})
     pipeline = Pipeline(cfg, open_sequence("folder", folder))
